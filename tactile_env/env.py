@@ -1,0 +1,321 @@
+"""TactileExploreEnv: a fingertip taps an object on a table; the contacts rebuild its surface."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from tactile_env.finger import Finger, FingerConfig, TapResult, TAXEL_MAX
+from tactile_env.ground_truth import GroundTruth, ground_truth
+from tactile_env.objects import ObjectMesh, make_object, posed
+from tactile_env.observation import encode_contacts, observation_space
+from tactile_env.reconstruction import IncrementalNaturalNeighbour, padding_points, rmse_mm
+from tactile_env.sim import Simulation
+from tactile_env.workspace import Workspace
+
+RANDOM_SPECS = ("random", "random-test")
+
+
+class TactileExploreEnv(gym.Env):
+    """Active tactile exploration of an object's surface (Jamali et al. 2016).
+
+    ## Description
+    A simulated iCub fingertip with 12 taxels explores an object resting on a table inside a
+    13 cm x 10 cm x 6 cm workspace (paper section IV). At every step the agent picks an
+    (x, y) waypoint; the finger taps down there until a tactile contact with the object or
+    the table (section IV-B, Fig. 6). The contacts build a point cloud from which the surface
+    is reconstructed by natural-neighbour interpolation; the goal is to reduce, with as few
+    contacts as possible, the RMSE between that surface and the benchmark surface scanned on
+    a 2.5 mm grid (section V-A).
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``: the waypoint, mapped linearly onto the workspace rectangle
+    (-1 -> 0 m, +1 -> size_x_m or size_y_m). Use :meth:`xy_m_to_action` and
+    :meth:`action_to_xy_m` to convert. Actions outside [-1, 1] are clipped
+    (``info["action_clipped"]``); NaN or inf raise a ValueError.
+
+    ## Observation Space
+    A Dict with fixed shapes (see :mod:`tactile_env.observation`): ``contacts``
+    (max_contacts, 3) in [-1, 1], ``contact_mask`` (max_contacts,), ``maps`` uint8
+    (2, 80, 80) holding the current reconstruction and where the finger has sampled, and
+    ``budget_left`` (1,). It suits stable-baselines3's ``MultiInputPolicy``.
+
+    ## Rewards
+    The RMSE reduction of the step, ``rmse_before - rmse_after`` in millimetres, both
+    evaluated on the 80 x 80 query grid. The episode's rewards sum to the start RMSE minus
+    the final RMSE.
+
+    ## Starting State
+    No contacts; the reconstruction is the flat table (z = 0), whose RMSE is the episode's
+    starting RMSE. The hand starts above the workspace centre. With ``random_pose`` the
+    object is rotated about z and shifted on every reset; with ``object="random"`` a new
+    procedural shape is drawn on every reset, both from the env's RNG.
+
+    ## Episode End
+    Truncation after ``max_contacts`` contacts. There is no termination.
+
+    ## Arguments
+    - ``object``: a built-in name (``arch``, ``sawtooth``, ``wave``, ``ridge``, ``block``,
+      ``rounded_block``), a mesh file (``.obj``, ``.stl``, ``.urdf``), ``random`` /
+      ``random-test`` (a new procedural shape from the train / test family on every reset) or
+      ``random:K`` / ``random-test:K`` (shape K of that family). Default ``arch``.
+    - ``max_contacts``: contacts per episode (default 150, the paper's).
+    - ``render_mode``: None, ``"rgb_array"`` (TinyRenderer image, headless) or ``"human"`` (GUI).
+    - ``workspace``: a :class:`Workspace` (default: the paper's, 80 x 80 query grid).
+    - ``finger``: a :class:`FingerConfig` (geometry, taxels, force threshold, speeds).
+    - ``contact_noise_m``: std of Gaussian noise on each contact position [m] (default 0).
+    - ``taxel_noise``: std of Gaussian noise on the taxel values, in taxel units (default 0).
+    - ``random_pose``: random yaw and offset of the object on every reset (default False).
+    - ``pose_offset_m``: largest offset along x and y for ``random_pose`` [m] (default 0.01).
+    - ``fit_mesh``, ``mesh_scale``: for mesh files, fit into the workspace (default True) or scale.
+    - ``ground_truth_spacing_m``: spacing of the benchmark scan [m] (default 0.0025).
+    - ``image_size_px``: side of the ``rgb_array`` image (default 480).
+
+    ## Version History
+    - v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        object: str = "arch",  # noqa: A002 - the public keyword the users asked for
+        max_contacts: int = 150,
+        render_mode: str | None = None,
+        *,
+        workspace: Workspace | None = None,
+        finger: FingerConfig | None = None,
+        contact_noise_m: float = 0.0,
+        taxel_noise: float = 0.0,
+        random_pose: bool = False,
+        pose_offset_m: float = 0.01,
+        fit_mesh: bool = True,
+        mesh_scale: float | None = None,
+        ground_truth_spacing_m: float = 0.0025,
+        image_size_px: int = 480,
+    ) -> None:
+        if not isinstance(max_contacts, (int, np.integer)) or isinstance(max_contacts, bool) or max_contacts < 1:
+            raise ValueError(f"max_contacts must be a positive integer, got {max_contacts!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        for name, value in (("contact_noise_m", contact_noise_m), ("taxel_noise", taxel_noise), ("pose_offset_m", pose_offset_m)):
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not isinstance(ground_truth_spacing_m, (int, float)) or not 0.0005 <= ground_truth_spacing_m <= 0.02:
+            raise ValueError(f"ground_truth_spacing_m must lie in [0.0005, 0.02] m, got {ground_truth_spacing_m!r}")
+        self.workspace = workspace if workspace is not None else Workspace()
+        if not isinstance(self.workspace, Workspace):
+            raise TypeError(f"workspace must be a tactile_env.Workspace, got {type(self.workspace).__name__}")
+        self.finger_config = finger if finger is not None else FingerConfig()
+        self.object_spec = object
+        self.max_contacts = int(max_contacts)
+        self.render_mode = render_mode
+        self.contact_noise_m = float(contact_noise_m)
+        self.taxel_noise = float(taxel_noise)
+        self.random_pose = bool(random_pose)
+        self.pose_offset_m = float(pose_offset_m)
+        self.fit_mesh = fit_mesh
+        self.mesh_scale = mesh_scale
+        self.ground_truth_spacing_m = float(ground_truth_spacing_m)
+        self.image_size_px = int(image_size_px)
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = observation_space(self.workspace, self.max_contacts)
+
+        # A fixed object is loaded (and its errors raised) now, not at the first reset.
+        self._set_object_spec(self.object_spec)
+
+        self._simulation = Simulation(gui=render_mode == "human")
+        self._finger = Finger(self._simulation, self.workspace, self.finger_config)
+        padding = padding_points(self.workspace.low_xy_m, self.workspace.high_xy_m)
+        self._surface = IncrementalNaturalNeighbour(self.workspace.query_xy_m, padding, np.zeros(len(padding)))
+        self._scene_key: str | None = None
+        self.mesh: ObjectMesh | None = None
+        self.truth: GroundTruth | None = None
+        self._contacts_m = np.zeros((0, 3))
+        self._on_object = np.zeros(0, dtype=bool)
+        self._has_reset = False
+
+    # -- conversions -------------------------------------------------------------------------
+
+    def action_to_xy_m(self, action: np.ndarray) -> np.ndarray:
+        """Waypoint (x, y) [m] of an action in [-1, 1]^2."""
+        return self.workspace.action_to_xy_m(action)
+
+    def xy_m_to_action(self, xy_m: np.ndarray) -> np.ndarray:
+        """Action in [-1, 1]^2 (float32) whose waypoint is ``xy_m`` [m]."""
+        return self.workspace.xy_m_to_action(xy_m).astype(np.float32)
+
+    # -- gymnasium API -----------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"object"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: ['object']")
+        if "object" in options:
+            self._set_object_spec(options["object"])
+        mesh = self._episode_mesh()
+        if mesh.cache_key() != self._scene_key:
+            self._simulation.set_object(mesh.vertices_m, mesh.faces)
+            self._finger.prepare_scene()
+            self.truth = ground_truth(self._finger, mesh.cache_key(), self.ground_truth_spacing_m)
+            self._scene_key = mesh.cache_key()
+        self.mesh = mesh
+        self._finger.reset_hand()
+        self._surface.reset()
+        self._contacts_m = np.zeros((0, 3))
+        self._on_object = np.zeros(0, dtype=bool)
+        self._sampled = np.zeros(self.workspace.query_grid_n**2, dtype=bool)
+        self._total_robot_time_s = 0.0
+        self._total_taps = 0
+        self._rmse_mm = rmse_mm(self._surface.values, self.truth.surface_m)
+        self._start_rmse_mm = self._rmse_mm
+        self._simulation.clear_contacts()
+        self._has_reset = True
+        info = {
+            "rmse": self._rmse_mm,
+            "start_rmse": self._start_rmse_mm,
+            "object": mesh.name,
+            "n_contacts": 0,
+            "total_robot_time": 0.0,
+        }
+        return self._observation(), info
+
+    def step(self, action):
+        if not self._has_reset:
+            raise RuntimeError("call reset() before step()")
+        if len(self._contacts_m) >= self.max_contacts:
+            raise RuntimeError(f"the episode is over ({self.max_contacts} contacts); call reset()")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (2,):
+            raise ValueError(f"action must have shape (2,) (an x, y waypoint in [-1, 1]), got shape {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be finite (an x, y waypoint in [-1, 1]), got {action.tolist()}")
+        clipped_action = np.clip(action, -1.0, 1.0)
+        waypoint_m = self.workspace.action_to_xy_m(clipped_action)
+        result = self._finger.tap(waypoint_m)
+        contact_m, taxels = self._observe(result)
+
+        rmse_before_mm = self._rmse_mm
+        self._surface.add(contact_m[:2], contact_m[2])
+        self._rmse_mm = rmse_mm(self._surface.values, self.truth.surface_m)
+        reward = rmse_before_mm - self._rmse_mm
+
+        self._contacts_m = np.vstack([self._contacts_m, contact_m])
+        self._on_object = np.append(self._on_object, result.on_object)
+        self._sampled[self._nearest_query(contact_m[:2])] = True
+        self._total_robot_time_s += result.robot_time_s
+        self._total_taps += result.taps
+        truncated = len(self._contacts_m) >= self.max_contacts
+        info = {
+            "rmse": self._rmse_mm,
+            "rmse_before": rmse_before_mm,
+            "start_rmse": self._start_rmse_mm,
+            "contact": contact_m.copy(),
+            "waypoint": waypoint_m,
+            "action_clipped": bool(np.any(clipped_action != action)),
+            "on_object": result.on_object,
+            "taps": result.taps,
+            "robot_time": result.robot_time_s,
+            "total_robot_time": self._total_robot_time_s,
+            "total_taps": self._total_taps,
+            "taxels": taxels,
+            "force": result.force_n,
+            "n_contacts": len(self._contacts_m),
+        }
+        if self.render_mode == "human":
+            self._simulation.show_contacts(self._contacts_m, self._on_object)
+        return self._observation(), float(reward), False, truncated, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
+            return None
+        self._simulation.show_contacts(self._contacts_m, self._on_object)
+        if self.render_mode == "rgb_array":
+            target = (0.5 * self.workspace.size_x_m, 0.5 * self.workspace.size_y_m, 0.01)
+            return self._simulation.render(self.image_size_px, self.image_size_px, target, 0.22, 35.0, -45.0)
+        return None
+
+    def close(self) -> None:
+        simulation = getattr(self, "_simulation", None)
+        if simulation is not None:
+            simulation.close()
+        super().close()
+
+    # -- read-only state for agents that may use it (the oracle) and for tools ---------------
+
+    @property
+    def contacts_m(self) -> np.ndarray:
+        """The contacts of this episode so far, shape (n, 3) [m]."""
+        return self._contacts_m.copy()
+
+    @property
+    def on_object(self) -> np.ndarray:
+        """Whether each contact so far touched the object, shape (n,)."""
+        return self._on_object.copy()
+
+    @property
+    def reconstruction_m(self) -> np.ndarray:
+        """The current reconstruction on the query grid, shape (N * N,) [m]."""
+        return self._surface.values.copy()
+
+    @property
+    def rmse(self) -> float:
+        """The current RMSE against the benchmark surface [mm]."""
+        return self._rmse_mm
+
+    # -- internals ---------------------------------------------------------------------------
+
+    def _set_object_spec(self, spec: str) -> None:
+        if not isinstance(spec, str) or not spec.strip():
+            raise ValueError(f"object must be a non-empty string (a built-in name, a mesh path or a random spec), got {spec!r}")
+        spec = spec.strip()
+        is_family = spec in RANDOM_SPECS
+        if is_family and (self.mesh_scale is not None or not self.fit_mesh):
+            raise ValueError("fit_mesh and mesh_scale apply to mesh files only, not to procedural objects")
+        self._base_mesh = None if is_family else make_object(spec, self.workspace, fit=self.fit_mesh, scale=self.mesh_scale)
+        self.object_spec = spec
+
+    def _episode_mesh(self) -> ObjectMesh:
+        if self._base_mesh is None:
+            mesh = make_object(self.object_spec, self.workspace, self.np_random)
+        else:
+            mesh = self._base_mesh
+        if self.random_pose:
+            yaw_rad = float(self.np_random.uniform(-np.pi, np.pi))
+            offset_m = self.np_random.uniform(-self.pose_offset_m, self.pose_offset_m, size=2)
+            mesh = posed(mesh, yaw_rad, offset_m, self.workspace)
+        return mesh
+
+    def _observe(self, result: TapResult) -> tuple[np.ndarray, np.ndarray]:
+        """The sensed contact and taxels: the true ones plus the configured noise."""
+        contact_m = result.contact_m.copy()
+        taxels = result.taxels.copy()
+        if self.contact_noise_m > 0.0:
+            contact_m += self.np_random.normal(0.0, self.contact_noise_m, size=3)
+        if self.taxel_noise > 0.0:
+            taxels = np.clip(taxels + self.np_random.normal(0.0, self.taxel_noise, size=taxels.shape), 0.0, TAXEL_MAX)
+        return contact_m, taxels
+
+    def _nearest_query(self, xy_m: np.ndarray) -> int:
+        n = self.workspace.query_grid_n
+        i = int(np.clip(np.rint(xy_m[0] / self.workspace.size_x_m * (n - 1)), 0, n - 1))
+        j = int(np.clip(np.rint(xy_m[1] / self.workspace.size_y_m * (n - 1)), 0, n - 1))
+        return i * n + j
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        contacts, mask = encode_contacts(self._contacts_m, self.workspace, self.max_contacts)
+        n = self.workspace.query_grid_n
+        height = np.clip(self._surface.values / self.workspace.height_m, 0.0, 1.0)
+        maps = np.empty((2, n, n), dtype=np.uint8)
+        maps[0] = np.rint(255.0 * height).reshape(n, n).astype(np.uint8)
+        maps[1] = np.where(self._sampled, 255, 0).reshape(n, n).astype(np.uint8)
+        budget = np.array([1.0 - len(self._contacts_m) / self.max_contacts], dtype=np.float32)
+        return {"contacts": contacts, "contact_mask": mask, "maps": maps, "budget_left": budget}

@@ -1,0 +1,60 @@
+"""The observation layout of TactileExplore-v0, and how to read contacts back from it.
+
+Agents import this module (never the simulator) to decode observations, so the
+layout lives in one place.
+
+Keys:
+    contacts      float32 (max_contacts, 3) in [-1, 1]: rows [0, n) are the contacts so far,
+                  in order; x, y in action units (the workspace rectangle mapped linearly
+                  onto [-1, 1]^2), z as 2 * z / height_m - 1. Rows >= n are zero.
+    contact_mask  float32 (max_contacts,): 1.0 for the rows that hold a contact, else 0.0.
+    maps          uint8 (2, N, N), N = workspace.query_grid_n, channel-first:
+                  [0] the current reconstruction on the query grid, 255 * z / height_m;
+                  [1] 255 in the query cells nearest to a sampled contact, else 0.
+                  Index [c, i, j] is the query point (x_i, y_j).
+    budget_left   float32 (1,): fraction of the contact budget still to spend, in [0, 1].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from gymnasium import spaces
+
+from tactile_env.workspace import Workspace
+
+
+def observation_space(workspace: Workspace, max_contacts: int) -> spaces.Dict:
+    """The Dict space described in the module docstring."""
+    n = workspace.query_grid_n
+    return spaces.Dict(
+        {
+            "contacts": spaces.Box(-1.0, 1.0, shape=(max_contacts, 3), dtype=np.float32),
+            "contact_mask": spaces.Box(0.0, 1.0, shape=(max_contacts,), dtype=np.float32),
+            "maps": spaces.Box(0, 255, shape=(2, n, n), dtype=np.uint8),
+            "budget_left": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
+        }
+    )
+
+
+def encode_contacts(contacts_m: np.ndarray, workspace: Workspace, max_contacts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Contacts (n, 3) [m] -> the padded ``contacts`` and ``contact_mask`` entries."""
+    n = len(contacts_m)
+    encoded = np.zeros((max_contacts, 3), dtype=np.float32)
+    mask = np.zeros(max_contacts, dtype=np.float32)
+    if n:
+        encoded[:n, :2] = workspace.xy_m_to_action(contacts_m[:, :2])
+        encoded[:n, 2] = 2.0 * contacts_m[:, 2] / workspace.height_m - 1.0
+        np.clip(encoded, -1.0, 1.0, out=encoded)
+        mask[:n] = 1.0
+    return encoded, mask
+
+
+def decode_contacts(obs: Mapping[str, np.ndarray], workspace: Workspace) -> np.ndarray:
+    """The contacts held in one (unbatched) observation, shape (n_contacts, 3) [m]."""
+    mask = np.asarray(obs["contact_mask"]) > 0.5
+    rows = np.asarray(obs["contacts"], dtype=float)[mask]
+    xy_m = workspace.action_to_xy_m(rows[:, :2])
+    z_m = (rows[:, 2] + 1.0) * 0.5 * workspace.height_m
+    return np.column_stack([xy_m, z_m])

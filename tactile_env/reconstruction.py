@@ -1,0 +1,384 @@
+"""Surface reconstruction by natural-neighbour (Sibson) interpolation, and the RMSE metric.
+
+The paper reconstructs surfaces with MATLAB's ``scatteredInterpolant(..., 'natural')``
+(section V-A, footnote 2; Sibson 1981 [23]). This module computes the same interpolant
+exactly, in numpy/scipy only:
+
+    f(q) = sum_a A_a(q) z_a / sum_a A_a(q),
+
+where A_a(q) is the area that the Voronoi cell of q would steal from the cell of data
+point a if q were inserted into the Voronoi diagram.
+
+How the stolen areas are computed
+---------------------------------
+Inserting q destroys the Delaunay triangles whose circumcircle contains q (the
+Bowyer-Watson cavity). For a cavity vertex a, let T_1..T_k be the cavity triangles at a in
+counter-clockwise order, T_j = (a, w_j, w_{j+1}), c_j their circumcentres. The stolen
+region is the polygon (g_1, c_1, ..., c_k, g_{k+1}) with g_j the circumcentre of (q, a, w_j).
+Because c_j, c_{j+1} and any point X_j on the bisector of a and w_{j+1} are collinear, and
+the g_j all lie on the bisector of q and a (through m = (q + a) / 2), its area splits into
+one quadrilateral per (cavity triangle, vertex):
+
+    A_a = sum_j area(m, X_j, c_j, X_{j+1}),
+
+with X = g (the circumcentre of q, a, w) on the edges (a, w) that bound the cavity and
+X = the edge midpoint on interior edges. Both choices are finite whenever q is strictly
+inside the convex hull and not on a data point, so the formula is exact and vectorises over
+every (query, triangle) pair. Signed areas make obtuse triangles come out right.
+
+Degenerate inputs
+-----------------
+- Duplicate points (closer than ``duplicate_tolerance_m``) are merged; their z is averaged.
+- A query on a data point returns that point's z.
+- Fewer than three distinct points, or all points collinear: one point gives a constant,
+  collinear points give linear interpolation along their line (the query projected onto
+  it, clamped to the end points), which is the limit of Sibson's interpolant there.
+- Outside the convex hull Sibson's interpolant is undefined (the cell of q is unbounded);
+  there the value is the linear interpolation at the nearest point of the hull boundary,
+  which keeps the surface continuous. The environment never relies on this: it pads the
+  data with points at table height just outside the workspace (:func:`padding_points`),
+  so every query lies strictly inside the hull.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import Delaunay, QhullError, cKDTree
+
+DUPLICATE_TOLERANCE_M = 1e-9
+
+
+def natural_neighbour(
+    xy: np.ndarray,
+    z: np.ndarray,
+    query_xy: np.ndarray,
+    *,
+    duplicate_tolerance_m: float = DUPLICATE_TOLERANCE_M,
+) -> np.ndarray:
+    """Sibson natural-neighbour interpolation of scattered data.
+
+    Args:
+        xy: data sites, shape (n, 2).
+        z: data values, shape (n,).
+        query_xy: query points, shape (m, 2).
+        duplicate_tolerance_m: sites closer than this are merged (z averaged).
+
+    Returns:
+        Interpolated values, shape (m,): exact Sibson inside the convex hull of the sites,
+        see the module docstring for the hull's outside and for degenerate inputs.
+    """
+    xy, z, query_xy = _validated(xy, z, query_xy)
+    xy, z = merge_duplicates(xy, z, duplicate_tolerance_m)
+    if len(xy) == 1:
+        return np.full(len(query_xy), z[0])
+    try:
+        triangulation = Delaunay(xy)
+    except QhullError:
+        return _collinear_interpolation(xy, z, query_xy)
+    # Queries outside the hull, or on its boundary (where the Voronoi cell of q is unbounded
+    # and Sibson's interpolant is the linear one along the hull edge), go to the boundary rule.
+    boundary_values, boundary_distance = _hull_boundary_interpolation(triangulation, z, query_xy)
+    inside = (triangulation.find_simplex(query_xy) >= 0) & (boundary_distance > duplicate_tolerance_m)
+    values = np.where(inside, 0.0, boundary_values)
+    inside_indices = np.flatnonzero(inside)
+    if len(inside_indices):
+        values[inside_indices] = _TriangulationGeometry(triangulation).interpolate(
+            z, query_xy[inside_indices], duplicate_tolerance_m
+        )
+    return values
+
+
+def rmse_mm(surface_z_m: np.ndarray, reference_z_m: np.ndarray) -> float:
+    """Root mean squared error between two surfaces sampled on the same grid, in millimetres.
+
+    The paper's metric (section V-A, Fig. 7): both surfaces evaluated on the 80 x 80 query grid.
+    """
+    difference_m = np.asarray(surface_z_m, dtype=float) - np.asarray(reference_z_m, dtype=float)
+    return float(np.sqrt(np.mean(difference_m**2)) * 1000.0)
+
+
+def padding_points(low_xy_m: np.ndarray, high_xy_m: np.ndarray, margin_m: float = 0.005, per_side: int = 4) -> np.ndarray:
+    """Sites at table height on a rectangle ``margin_m`` outside the workspace, shape (4 * per_side, 2) [m].
+
+    The object lies inside the workspace, so the table height is a sound prior at its border;
+    with these sites every query point of the workspace lies strictly inside the convex hull.
+    """
+    low = np.asarray(low_xy_m, dtype=float) - margin_m
+    high = np.asarray(high_xy_m, dtype=float) + margin_m
+    fractions = np.arange(per_side) / per_side
+    bottom = np.column_stack([low[0] + fractions * (high[0] - low[0]), np.full(per_side, low[1])])
+    right = np.column_stack([np.full(per_side, high[0]), low[1] + fractions * (high[1] - low[1])])
+    top = np.column_stack([high[0] - fractions * (high[0] - low[0]), np.full(per_side, high[1])])
+    left = np.column_stack([np.full(per_side, low[0]), high[1] - fractions * (high[1] - low[1])])
+    return np.vstack([bottom, right, top, left])
+
+
+def merge_duplicates(xy: np.ndarray, z: np.ndarray, tolerance_m: float = DUPLICATE_TOLERANCE_M) -> tuple[np.ndarray, np.ndarray]:
+    """Merge sites closer than ``tolerance_m``, averaging their z; order of first occurrence is kept."""
+    if len(xy) < 2:
+        return xy, z
+    pairs = cKDTree(xy).query_pairs(tolerance_m, output_type="ndarray")
+    if len(pairs) == 0:
+        return xy, z
+    # Union-find over the close pairs, so chains of near-duplicates collapse to one site.
+    parent = np.arange(len(xy))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in pairs:
+        ri, rj = root(int(i)), root(int(j))
+        if ri != rj:
+            parent[max(ri, rj)] = min(ri, rj)
+    roots = np.array([root(i) for i in range(len(xy))])
+    keep, inverse = np.unique(roots, return_inverse=True)
+    z_sum = np.bincount(inverse, weights=z)
+    counts = np.bincount(inverse)
+    return xy[keep], z_sum / counts
+
+
+class IncrementalNaturalNeighbour:
+    """Natural-neighbour surface on a fixed query grid, updated one site at a time.
+
+    Adding a site only changes the interpolant at queries inside the circumcircles of the
+    Delaunay triangles it destroys or creates, so only those queries are recomputed.
+    The values equal :func:`natural_neighbour` of all sites so far (tested).
+
+    Args:
+        query_xy: the fixed query points, shape (m, 2) [m].
+        base_xy: sites present from the start (e.g. :func:`padding_points`), shape (k, 2), k >= 3,
+            not collinear, with every query strictly inside their convex hull.
+        base_z: their values, shape (k,).
+    """
+
+    def __init__(self, query_xy: np.ndarray, base_xy: np.ndarray, base_z: np.ndarray) -> None:
+        self.query_xy = np.asarray(query_xy, dtype=float)
+        self._base_xy = np.asarray(base_xy, dtype=float)
+        self._base_z = np.asarray(base_z, dtype=float)
+        self._query_tree = cKDTree(self.query_xy)
+        self._xy = self._base_xy.copy()
+        self._z_sum = self._base_z.copy()
+        self._count = np.ones(len(self._base_z))
+        self._triangulate()
+        _, boundary_distance = _hull_boundary_interpolation(self._triangulation, self._base_z, self.query_xy)
+        if np.any(self._triangulation.find_simplex(self.query_xy) < 0) or np.any(boundary_distance <= DUPLICATE_TOLERANCE_M):
+            raise ValueError("every query point must lie strictly inside the convex hull of base_xy")
+        self._values = np.zeros(len(self.query_xy))
+        self._recompute(np.arange(len(self.query_xy)))
+        # The base state is the start of every episode: keep it to restore it cheaply.
+        self._base_state = (self._triangulation, self._geometry, self._triangle_keys, self._values.copy())
+
+    def reset(self) -> None:
+        """Forget every added site: back to the base sites only."""
+        self._xy = self._base_xy.copy()
+        self._z_sum = self._base_z.copy()
+        self._count = np.ones(len(self._base_z))
+        self._triangulation, self._geometry, self._triangle_keys, base_values = self._base_state
+        self._values = base_values.copy()
+
+    @property
+    def values(self) -> np.ndarray:
+        """The interpolated surface at the query points, shape (m,). Do not modify."""
+        return self._values
+
+    @property
+    def n_sites(self) -> int:
+        """Distinct sites, base sites included."""
+        return len(self._xy)
+
+    def add(self, xy: np.ndarray, z: float) -> np.ndarray:
+        """Insert one site (x, y) [m] with value z; returns the indices of the queries recomputed."""
+        xy = np.asarray(xy, dtype=float).reshape(2)
+        distance, nearest = cKDTree(self._xy).query(xy)
+        if distance <= DUPLICATE_TOLERANCE_M:
+            # A repeated site: the merged value is the mean, as in natural_neighbour.
+            self._z_sum[nearest] += z
+            self._count[nearest] += 1
+            incident = np.any(self._triangulation.simplices == nearest, axis=1)
+            affected = self._queries_in_circles(self._geometry.centres[incident], self._geometry.radii[incident])
+            self._recompute(affected)
+            return affected
+        old_keys = self._triangle_keys
+        old_centres, old_radii = self._geometry.centres, self._geometry.radii
+        self._xy = np.vstack([self._xy, xy])
+        self._z_sum = np.append(self._z_sum, z)
+        self._count = np.append(self._count, 1.0)
+        self._triangulate()
+        new_keys = self._triangle_keys
+        destroyed = ~np.isin(old_keys, new_keys)
+        created = ~np.isin(new_keys, old_keys)
+        centres = np.vstack([old_centres[destroyed], self._geometry.centres[created]])
+        radii = np.concatenate([old_radii[destroyed], self._geometry.radii[created]])
+        affected = self._queries_in_circles(centres, radii)
+        self._recompute(affected)
+        return affected
+
+    def _triangulate(self) -> None:
+        self._triangulation = Delaunay(self._xy)
+        self._geometry = _TriangulationGeometry(self._triangulation)
+        simplices = np.sort(self._triangulation.simplices, axis=1).astype(np.int64)
+        # Site indices only grow, so a fixed base keeps keys comparable across insertions.
+        base = np.int64(1 << 20)
+        self._triangle_keys = (simplices[:, 0] * base + simplices[:, 1]) * base + simplices[:, 2]
+
+    def _queries_in_circles(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        if len(centres) == 0:
+            return np.zeros(0, dtype=np.int64)
+        hits = self._query_tree.query_ball_point(centres, radii * (1.0 + 1e-9) + 1e-12, return_sorted=False)
+        if len(hits) == 0:
+            return np.zeros(0, dtype=np.int64)
+        return np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]))
+
+    def _recompute(self, affected: np.ndarray) -> None:
+        if len(affected):
+            z = self._z_sum / self._count
+            self._values[affected] = self._geometry.interpolate(z, self.query_xy[affected], DUPLICATE_TOLERANCE_M)
+
+
+class _TriangulationGeometry:
+    """Counter-clockwise simplices, neighbours and circumcircles of a Delaunay triangulation."""
+
+    def __init__(self, triangulation: Delaunay) -> None:
+        points = triangulation.points
+        simplices = triangulation.simplices.copy()
+        neighbours = triangulation.neighbors.copy()
+        a, b, c = (points[simplices[:, k]] for k in range(3))
+        clockwise = _cross(b - a, c - a) < 0
+        # Swap vertices 1 and 2 (and the neighbours opposite them) to make every triangle CCW.
+        simplices[clockwise, 1], simplices[clockwise, 2] = simplices[clockwise, 2], simplices[clockwise, 1].copy()
+        neighbours[clockwise, 1], neighbours[clockwise, 2] = neighbours[clockwise, 2], neighbours[clockwise, 1].copy()
+        self.points = points
+        self.simplices = simplices
+        self.neighbours = neighbours
+        self.centres = _circumcentres(points[simplices[:, 0]], points[simplices[:, 1]], points[simplices[:, 2]])
+        self.radii = np.linalg.norm(points[simplices[:, 0]] - self.centres, axis=1)
+        self._centre_power = (self.centres**2).sum(axis=1) - self.radii**2
+
+    def cavity_pairs(self, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """All (query index, triangle index) with the query inside the triangle's circumcircle."""
+        n_queries, n_triangles = len(query_xy), len(self.simplices)
+        if n_queries * n_triangles <= 4_000_000:
+            # |q - c|^2 < r^2 expanded, so the test is one matrix product.
+            power = (query_xy**2).sum(axis=1)[:, None] - 2.0 * (query_xy @ self.centres.T) + self._centre_power[None, :]
+            query_index, triangle_index = np.nonzero(power < 0.0)
+            return query_index, triangle_index
+        hits = cKDTree(query_xy).query_ball_point(self.centres, self.radii, return_sorted=False)
+        lengths = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+        query_index = np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]) if lengths.sum() else np.zeros(0, int)
+        triangle_index = np.repeat(np.arange(n_triangles), lengths)
+        return query_index, triangle_index
+
+    def interpolate(self, z: np.ndarray, query_xy: np.ndarray, duplicate_tolerance_m: float) -> np.ndarray:
+        """Exact Sibson values at queries strictly inside the hull, shape (len(query_xy),)."""
+        values = np.empty(len(query_xy))
+        distance, nearest = cKDTree(self.points).query(query_xy)
+        on_site = distance <= duplicate_tolerance_m
+        values[on_site] = z[nearest[on_site]]
+        off_site = np.flatnonzero(~on_site)
+        if len(off_site) == 0:
+            return values
+        queries = query_xy[off_site]
+        query_index, triangle_index = self.cavity_pairs(queries)
+        n_triangles = len(self.simplices)
+        pair_keys = query_index * n_triangles + triangle_index  # sorted: np.nonzero is row-major
+        order = np.argsort(pair_keys, kind="stable")
+        pair_keys_sorted = pair_keys[order]
+
+        def in_cavity(neighbour: np.ndarray) -> np.ndarray:
+            keys = query_index * n_triangles + neighbour
+            position = np.searchsorted(pair_keys_sorted, keys)
+            position = np.minimum(position, len(pair_keys_sorted) - 1)
+            return (neighbour >= 0) & (pair_keys_sorted[position] == keys)
+
+        q = queries[query_index]
+        vertices = self.simplices[triangle_index]
+        neighbours = self.neighbours[triangle_index]
+        centre = self.centres[triangle_index]
+        numerator = np.zeros(len(queries))
+        denominator = np.zeros(len(queries))
+        for i in range(3):
+            a_index = vertices[:, i]
+            a = self.points[a_index]
+            b = self.points[vertices[:, (i + 1) % 3]]
+            c = self.points[vertices[:, (i + 2) % 3]]
+            # Edge (a, b) lies opposite vertex i + 2, edge (a, c) opposite vertex i + 1.
+            x_ab = _edge_point(q, a, b, ~in_cavity(neighbours[:, (i + 2) % 3]))
+            x_ac = _edge_point(q, a, c, ~in_cavity(neighbours[:, (i + 1) % 3]))
+            midpoint_qa = 0.5 * (q + a)
+            stolen_area = 0.5 * _cross(centre - midpoint_qa, x_ac - x_ab)
+            numerator += np.bincount(query_index, weights=stolen_area * z[a_index], minlength=len(queries))
+            denominator += np.bincount(query_index, weights=stolen_area, minlength=len(queries))
+        values[off_site] = numerator / denominator
+        return values
+
+
+def _edge_point(q: np.ndarray, a: np.ndarray, w: np.ndarray, on_cavity_boundary: np.ndarray) -> np.ndarray:
+    """X on the bisector of (a, w): circumcentre of (q, a, w) on cavity-boundary edges, else the midpoint."""
+    point = 0.5 * (a + w)
+    if np.any(on_cavity_boundary):
+        point[on_cavity_boundary] = _circumcentres(q[on_cavity_boundary], a[on_cavity_boundary], w[on_cavity_boundary])
+    return point
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def _circumcentres(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Circumcentres of triangles (a, b, c), each of shape (k, 2)."""
+    ab, ac = b - a, c - a
+    denominator = 2.0 * _cross(ab, ac)
+    ab2 = (ab**2).sum(axis=1)
+    ac2 = (ac**2).sum(axis=1)
+    offset_x = (ac[:, 1] * ab2 - ab[:, 1] * ac2) / denominator
+    offset_y = (ab[:, 0] * ac2 - ac[:, 0] * ab2) / denominator
+    return a + np.column_stack([offset_x, offset_y])
+
+
+def _hull_boundary_interpolation(triangulation: Delaunay, z: np.ndarray, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linear interpolation at the nearest point of the hull boundary, and the distance to it, each (m,)."""
+    edges = triangulation.convex_hull  # (k, 2) site indices
+    start, end = triangulation.points[edges[:, 0]], triangulation.points[edges[:, 1]]
+    direction = end - start
+    length2 = (direction**2).sum(axis=1)
+    t = ((query_xy[:, None, :] - start[None]) * direction[None]).sum(axis=2) / length2[None]
+    t = np.clip(t, 0.0, 1.0)
+    closest = start[None] + t[..., None] * direction[None]
+    squared = ((query_xy[:, None, :] - closest) ** 2).sum(axis=2)
+    nearest_edge = np.argmin(squared, axis=1) if len(query_xy) else np.zeros(0, dtype=int)
+    rows = np.arange(len(query_xy))
+    t_best = t[rows, nearest_edge]
+    values = (1.0 - t_best) * z[edges[nearest_edge, 0]] + t_best * z[edges[nearest_edge, 1]]
+    return values, np.sqrt(squared[rows, nearest_edge])
+
+
+def _collinear_interpolation(xy: np.ndarray, z: np.ndarray, query_xy: np.ndarray) -> np.ndarray:
+    """Linear interpolation along the line of collinear sites, queries projected and clamped."""
+    # The principal direction does not depend on which sites come first or last.
+    centred = xy - xy.mean(axis=0)
+    direction = np.linalg.svd(centred, full_matrices=False)[2][0]
+    coordinate = centred @ direction
+    order = np.argsort(coordinate)
+    query_coordinate = (query_xy - xy.mean(axis=0)) @ direction
+    return np.interp(query_coordinate, coordinate[order], z[order])
+
+
+def _validated(xy: np.ndarray, z: np.ndarray, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    xy = np.asarray(xy, dtype=float)
+    z = np.asarray(z, dtype=float)
+    query_xy = np.asarray(query_xy, dtype=float)
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise ValueError(f"xy must have shape (n, 2), got {xy.shape}")
+    if z.shape != (len(xy),):
+        raise ValueError(f"z must have shape ({len(xy)},) to match xy, got {z.shape}")
+    if query_xy.ndim != 2 or query_xy.shape[1] != 2:
+        raise ValueError(f"query_xy must have shape (m, 2), got {query_xy.shape}")
+    if len(xy) == 0:
+        raise ValueError("natural_neighbour needs at least one data point, got none")
+    for name, array in (("xy", xy), ("z", z), ("query_xy", query_xy)):
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"{name} must be finite; it holds NaN or inf")
+    return xy, z, query_xy

@@ -1,0 +1,183 @@
+"""The pybullet scene: the only module that imports pybullet.
+
+One :class:`Simulation` owns one physics client (DIRECT, or GUI for ``render_mode="human"``)
+and three bodies: the table (a static box whose top face is the plane z = 0), the object (a
+static concave triangle mesh) and the fingertip (a kinematic convex body placed by pose).
+The rest of the package asks it questions (distances, contacts, ray heights, images) and
+never talks to pybullet itself, as panda-gym's ``PyBullet`` wrapper does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+from pybullet_utils import bullet_client
+
+RAY_BATCH_SIZE = 16_000  # pybullet returns at most 16383 hits per rayTestBatch call
+TABLE_NAME = "table"
+OBJECT_NAME = "object"
+
+
+@dataclass(frozen=True)
+class ContactPoint:
+    """One closest-point pair between the fingertip and another body, world frame [m].
+
+    ``distance_m`` is negative when the two penetrate.
+    """
+
+    body: str
+    position_on_finger_m: np.ndarray
+    position_on_body_m: np.ndarray
+    normal_on_body: np.ndarray
+    distance_m: float
+
+
+class Simulation:
+    """A pybullet client holding the table, one object and the fingertip.
+
+    Args:
+        gui: open the pybullet GUI instead of a headless DIRECT client.
+        table_half_extent_m: half side of the square table top, centred at ``table_centre_m``.
+        table_centre_xy_m: (x, y) of the table centre [m].
+    """
+
+    def __init__(self, *, gui: bool = False, table_half_extent_m: float = 0.15, table_centre_xy_m=(0.065, 0.05)) -> None:
+        mode = pybullet.GUI if gui else pybullet.DIRECT
+        self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
+        self._client.setGravity(0.0, 0.0, -9.81)
+        self._bodies: dict[str, int] = {}
+        self._markers: list[int] = []
+        self._marker_shape: int | None = None
+        thickness_m = 0.01
+        table_shape = self._client.createCollisionShape(
+            pybullet.GEOM_BOX, halfExtents=[table_half_extent_m, table_half_extent_m, thickness_m]
+        )
+        table_visual = self._client.createVisualShape(
+            pybullet.GEOM_BOX,
+            halfExtents=[table_half_extent_m, table_half_extent_m, thickness_m],
+            rgbaColor=[0.85, 0.82, 0.75, 1.0],
+        )
+        self._bodies[TABLE_NAME] = self._client.createMultiBody(
+            0.0, table_shape, table_visual, basePosition=[table_centre_xy_m[0], table_centre_xy_m[1], -thickness_m]
+        )
+
+    @property
+    def client_id(self) -> int:
+        """pybullet's id of this client (for checks that it is disconnected after close)."""
+        return self._connected()._client
+
+    @property
+    def is_connected(self) -> bool:
+        return self._client is not None and self._client.isConnected()
+
+    def _connected(self) -> bullet_client.BulletClient:
+        if self._client is None:
+            raise RuntimeError("the simulation is closed")
+        return self._client
+
+    def set_object(self, vertices_m: np.ndarray, faces: np.ndarray, rgba=(0.72, 0.52, 0.32, 1.0)) -> None:
+        """Replace the object by a static concave triangle mesh (vertices (n, 3) [m], faces (k, 3))."""
+        client = self._connected()
+        if OBJECT_NAME in self._bodies:
+            client.removeBody(self._bodies.pop(OBJECT_NAME))
+        vertices = np.asarray(vertices_m, dtype=float).tolist()
+        indices = np.asarray(faces, dtype=np.int64).ravel().tolist()
+        collision = client.createCollisionShape(
+            pybullet.GEOM_MESH, vertices=vertices, indices=indices, flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH
+        )
+        visual = client.createVisualShape(pybullet.GEOM_MESH, vertices=vertices, indices=indices, rgbaColor=list(rgba))
+        if collision < 0:
+            raise ValueError("pybullet could not build a collision shape from the object mesh")
+        self._bodies[OBJECT_NAME] = client.createMultiBody(0.0, collision, visual, basePosition=[0.0, 0.0, 0.0])
+        # Bullet pads shapes by a 1 mm margin by default; contacts must lie on the true surface.
+        client.changeDynamics(self._bodies[OBJECT_NAME], -1, collisionMargin=0.0)
+
+    def set_finger(self, hull_vertices_m: np.ndarray, hull_faces: np.ndarray, rgba=(0.25, 0.25, 0.3, 1.0)) -> None:
+        """Create the fingertip as the convex hull of ``hull_vertices_m`` (n, 3) in its own frame [m].
+
+        ``hull_faces`` (k, 3) triangulates that hull for drawing.
+        """
+        client = self._connected()
+        vertices = np.asarray(hull_vertices_m, dtype=float).tolist()
+        collision = client.createCollisionShape(pybullet.GEOM_MESH, vertices=vertices)
+        visual = client.createVisualShape(
+            pybullet.GEOM_MESH, vertices=vertices, indices=np.asarray(hull_faces).ravel().tolist(), rgbaColor=list(rgba)
+        )
+        self._bodies["finger"] = client.createMultiBody(0.0, collision, visual, basePosition=[0.0, 0.0, 1.0])
+        client.changeDynamics(self._bodies["finger"], -1, collisionMargin=0.0)
+
+    def place_finger(self, position_m: np.ndarray) -> None:
+        """Put the fingertip frame's origin at ``position_m`` (3,) [m], upright."""
+        self._connected().resetBasePositionAndOrientation(self._bodies["finger"], list(map(float, position_m)), [0, 0, 0, 1])
+
+    def closest_points(self, max_distance_m: float) -> list[ContactPoint]:
+        """Closest-point pairs between the fingertip and the object and table within ``max_distance_m``."""
+        client = self._connected()
+        finger = self._bodies["finger"]
+        points: list[ContactPoint] = []
+        for name in (OBJECT_NAME, TABLE_NAME):
+            body = self._bodies.get(name)
+            if body is None:
+                continue
+            for row in client.getClosestPoints(finger, body, max_distance_m):
+                points.append(
+                    ContactPoint(
+                        body=name,
+                        position_on_finger_m=np.array(row[5]),
+                        position_on_body_m=np.array(row[6]),
+                        normal_on_body=np.array(row[7]),
+                        distance_m=float(row[8]),
+                    )
+                )
+        return points
+
+    def surface_heights(self, xy_m: np.ndarray, z_from_m: float) -> np.ndarray:
+        """Height [m] of the first surface (object or table) hit by vertical rays cast down from ``z_from_m``.
+
+        The fingertip is moved out of the way for the cast. ``xy_m`` has shape (n, 2); returns (n,).
+        """
+        client = self._connected()
+        self.place_finger(np.array([0.0, 0.0, 10.0]))
+        xy_m = np.asarray(xy_m, dtype=float)
+        heights = np.zeros(len(xy_m))
+        for start in range(0, len(xy_m), RAY_BATCH_SIZE):
+            chunk = xy_m[start : start + RAY_BATCH_SIZE]
+            ray_from = np.column_stack([chunk, np.full(len(chunk), z_from_m)])
+            ray_to = np.column_stack([chunk, np.full(len(chunk), -0.005)])
+            results = client.rayTestBatch(ray_from.tolist(), ray_to.tolist())
+            heights[start : start + len(chunk)] = [hit[3][2] if hit[0] >= 0 else 0.0 for hit in results]
+        return heights
+
+    def show_contacts(self, contacts_m: np.ndarray, on_object: np.ndarray) -> None:
+        """Draw a small sphere at every contact not yet drawn (visual only, no collision)."""
+        client = self._connected()
+        for k in range(len(self._markers), len(contacts_m)):
+            colour = [0.9, 0.1, 0.1, 1.0] if on_object[k] else [0.1, 0.3, 0.9, 1.0]
+            shape = client.createVisualShape(pybullet.GEOM_SPHERE, radius=0.0012, rgbaColor=colour)
+            self._markers.append(client.createMultiBody(0.0, -1, shape, basePosition=list(map(float, contacts_m[k]))))
+
+    def clear_contacts(self) -> None:
+        """Remove the contact markers drawn by :meth:`show_contacts`."""
+        client = self._connected()
+        for marker in self._markers:
+            client.removeBody(marker)
+        self._markers.clear()
+
+    def render(self, width_px: int, height_px: int, target_m, distance_m: float, yaw_deg: float, pitch_deg: float) -> np.ndarray:
+        """An RGB image (height_px, width_px, 3) uint8 of the scene from TinyRenderer (works headless)."""
+        client = self._connected()
+        view = client.computeViewMatrixFromYawPitchRoll(list(target_m), distance_m, yaw_deg, pitch_deg, 0.0, 2)
+        projection = client.computeProjectionMatrixFOV(45.0, width_px / height_px, 0.01, 2.0)
+        _, _, rgba, _, _ = client.getCameraImage(
+            width_px, height_px, view, projection, renderer=pybullet.ER_TINY_RENDERER
+        )
+        return np.asarray(rgba, dtype=np.uint8).reshape(height_px, width_px, 4)[:, :, :3].copy()
+
+    def close(self) -> None:
+        """Disconnect the client; safe to call more than once."""
+        if self._client is not None:
+            if self._client.isConnected():
+                self._client.disconnect()
+            self._client = None
