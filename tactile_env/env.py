@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from tactile_env.finger import Finger, FingerConfig, TapResult, TAXEL_MAX
 from tactile_env.ground_truth import GroundTruth, ground_truth
-from tactile_env.objects import ObjectMesh, make_object, posed
+from tactile_env.objects import ObjectMesh, make_object
 from tactile_env.observation import encode_contacts, observation_space
 from tactile_env.reconstruction import IncrementalNaturalNeighbour, padding_points, rmse_mm
 from tactile_env.sim import Simulation
@@ -163,7 +163,7 @@ class TactileExploreEnv(gym.Env):
         mesh = self._episode_mesh()
         if mesh.cache_key() != self._scene_key:
             self._simulation.set_object(mesh.vertices_m, mesh.faces)
-            self._finger.prepare_scene()
+            self._finger.prepare_scene(mesh.cache_key())
             self.truth = ground_truth(self._finger, mesh.cache_key(), self.ground_truth_spacing_m)
             self._scene_key = mesh.cache_key()
         self.mesh = mesh
@@ -291,7 +291,7 @@ class TactileExploreEnv(gym.Env):
         if self.random_pose:
             yaw_rad = float(self.np_random.uniform(-np.pi, np.pi))
             offset_m = self.np_random.uniform(-self.pose_offset_m, self.pose_offset_m, size=2)
-            mesh = posed(mesh, yaw_rad, offset_m, self.workspace)
+            mesh = _posed(mesh, yaw_rad, offset_m, self.workspace)
         return mesh
 
     def _observe(self, result: TapResult) -> tuple[np.ndarray, np.ndarray]:
@@ -319,3 +319,18 @@ class TactileExploreEnv(gym.Env):
         maps[1] = np.where(self._sampled, 255, 0).reshape(n, n).astype(np.uint8)
         budget = np.array([1.0 - len(self._contacts_m) / self.max_contacts], dtype=np.float32)
         return {"contacts": contacts, "contact_mask": mask, "maps": maps, "budget_left": budget}
+
+
+def _posed(mesh: ObjectMesh, yaw_rad: float, offset_xy_m: np.ndarray, workspace: Workspace) -> ObjectMesh:
+    """The mesh turned by ``yaw_rad`` about the vertical through its footprint centre, then shifted.
+
+    The shift is reduced where needed so that the object stays inside the workspace.
+    """
+    centre = 0.5 * (mesh.vertices_m[:, :2].min(axis=0) + mesh.vertices_m[:, :2].max(axis=0))
+    cos, sin = math.cos(yaw_rad), math.sin(yaw_rad)
+    rotation = np.array([[cos, -sin], [sin, cos]])
+    xy = (mesh.vertices_m[:, :2] - centre) @ rotation.T + centre
+    low, high = xy.min(axis=0), xy.max(axis=0)
+    shift = np.clip(offset_xy_m, workspace.low_xy_m - low, workspace.high_xy_m - high)
+    vertices = np.column_stack([xy + shift, mesh.vertices_m[:, 2]])
+    return ObjectMesh(name=f"{mesh.name}@yaw={yaw_rad:.4f},dx={shift[0]:.4f},dy={shift[1]:.4f}", vertices_m=vertices, faces=mesh.faces)

@@ -44,6 +44,8 @@ from tactile_env.workspace import Workspace
 
 TAXEL_MAX = 250.0
 N_TAXELS = 12
+_SURFACE_CACHE: dict[tuple, tuple[float, np.ndarray]] = {}
+_SURFACE_CACHE_LIMIT = 16
 
 
 @dataclass(frozen=True)
@@ -181,8 +183,16 @@ class Finger:
         """Put the hand back above the workspace centre (the start of every episode)."""
         self._hand_xy_m = np.array([0.5 * self.workspace.size_x_m, 0.5 * self.workspace.size_y_m])
 
-    def prepare_scene(self) -> None:
-        """Sample the scene's upper surface by ray casting (call after the object changed)."""
+    def prepare_scene(self, scene_key: str | None = None) -> None:
+        """Sample the scene's upper surface by ray casting (call after the object changed).
+
+        With a ``scene_key`` naming the object's geometry and pose, the sampled surface is kept
+        in a per-process cache, so a scene seen before costs nothing.
+        """
+        cache_key = None if scene_key is None else (scene_key, self.ENVELOPE_CELL_M, self.workspace)
+        if cache_key is not None and cache_key in _SURFACE_CACHE:
+            self._origin_m, self._surface_m = _SURFACE_CACHE[cache_key]
+            return
         a, b = self.config.semi_axes_m
         cell = self.ENVELOPE_CELL_M
         margin_cells = int(np.ceil(max(a, b) / cell)) + 2
@@ -199,6 +209,10 @@ class Finger:
         self._surface_m = np.max(
             [padded[1 + di : 1 + di + nx, 1 + dj : 1 + dj + ny] for di in (-1, 0, 1) for dj in (-1, 0, 1)], axis=0
         )
+        if cache_key is not None:
+            if len(_SURFACE_CACHE) >= _SURFACE_CACHE_LIMIT:
+                _SURFACE_CACHE.pop(next(iter(_SURFACE_CACHE)))
+            _SURFACE_CACHE[cache_key] = (self._origin_m, self._surface_m)
 
     def first_touch_estimate_m(self, xy_m: np.ndarray) -> float:
         """Height of the pad's lowest point when a vertical descent at ``xy_m`` first touches, from the rays [m].
@@ -221,11 +235,12 @@ class Finger:
         press_m, points, taxels, force_n = self._press(xy, touch_height_m)
         detection_height_m = touch_height_m - press_m
         top_m = self.workspace.height_m
-        # Fig. 6: each extension covers extension_m; the contact falls in the k-th one.
-        descent_m = max(top_m - detection_height_m, 0.0)
-        taps = max(1, int(np.ceil(descent_m / config.extension_m - 1e-9)))
+        # Fig. 6: each extension covers extension_m; the surface is first touched in the k-th
+        # one, which then presses on until the contact registers.
+        touch_descent_m = max(top_m - touch_height_m, 0.0)
+        taps = max(1, int(np.ceil(touch_descent_m / config.extension_m - 1e-9)))
         hand_descent_m = (taps - 1) * config.extension_m
-        last_extension_m = descent_m - hand_descent_m
+        last_extension_m = max(top_m - detection_height_m, 0.0) - hand_descent_m
         horizontal_m = float(np.linalg.norm(xy - self._hand_xy_m))
         robot_time_s = (
             horizontal_m / config.move_speed_m_s

@@ -4,9 +4,10 @@ Agents import this module (never the simulator) to decode observations, so the
 layout lives in one place.
 
 Keys:
-    contacts      float32 (max_contacts, 3) in [-1, 1]: rows [0, n) are the contacts so far,
-                  in order; x, y in action units (the workspace rectangle mapped linearly
-                  onto [-1, 1]^2), z as 2 * z / height_m - 1. Rows >= n are zero.
+    contacts      float32 (3 * max_contacts,) in [-1, 1]: the (max_contacts, 3) table of the
+                  contacts so far, flattened row by row (SB3 wants flat vectors beside images);
+                  row k is contact k: x, y in action units (the workspace rectangle mapped
+                  linearly onto [-1, 1]^2), z as 2 * z / height_m - 1. Rows >= n are zero.
     contact_mask  float32 (max_contacts,): 1.0 for the rows that hold a contact, else 0.0.
     maps          uint8 (2, N, N), N = workspace.query_grid_n, channel-first:
                   [0] the current reconstruction on the query grid, 255 * z / height_m;
@@ -30,7 +31,7 @@ def observation_space(workspace: Workspace, max_contacts: int) -> spaces.Dict:
     n = workspace.query_grid_n
     return spaces.Dict(
         {
-            "contacts": spaces.Box(-1.0, 1.0, shape=(max_contacts, 3), dtype=np.float32),
+            "contacts": spaces.Box(-1.0, 1.0, shape=(3 * max_contacts,), dtype=np.float32),
             "contact_mask": spaces.Box(0.0, 1.0, shape=(max_contacts,), dtype=np.float32),
             "maps": spaces.Box(0, 255, shape=(2, n, n), dtype=np.uint8),
             "budget_left": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
@@ -48,13 +49,13 @@ def encode_contacts(contacts_m: np.ndarray, workspace: Workspace, max_contacts: 
         encoded[:n, 2] = 2.0 * contacts_m[:, 2] / workspace.height_m - 1.0
         np.clip(encoded, -1.0, 1.0, out=encoded)
         mask[:n] = 1.0
-    return encoded, mask
+    return encoded.ravel(), mask
 
 
 def decode_contacts(obs: Mapping[str, np.ndarray], workspace: Workspace) -> np.ndarray:
     """The contacts held in one (unbatched) observation, shape (n_contacts, 3) [m]."""
     mask = np.asarray(obs["contact_mask"]) > 0.5
-    rows = np.asarray(obs["contacts"], dtype=float)[mask]
+    rows = np.asarray(obs["contacts"], dtype=float).reshape(-1, 3)[mask]
     xy_m = workspace.action_to_xy_m(rows[:, :2])
     z_m = (rows[:, 2] + 1.0) * 0.5 * workspace.height_m
     return np.column_stack([xy_m, z_m])

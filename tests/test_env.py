@@ -1,0 +1,277 @@
+"""TactileExplore-v0 as Gymnasium's own env tests check envs: checkers, determinism, spaces, close."""
+
+import gc
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pybullet
+import pytest
+import trimesh
+
+import tactile_env
+from tactile_env.env import TactileExploreEnv
+from tactile_env.objects import OBJECT_NAMES
+
+
+def _no_warnings(check, *args, **kwargs):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check(*args, **kwargs)
+    messages = [str(w.message) for w in caught]
+    assert messages == [], messages
+
+
+@pytest.mark.parametrize("env_id", tactile_env.ENV_IDS)
+def test_gymnasium_env_checker_passes_without_warnings(env_id):
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(env_id, max_contacts=12)
+    _no_warnings(check_env, env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", tactile_env.ENV_IDS)
+def test_stable_baselines3_env_checker_passes_without_warnings(env_id):
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make(env_id, max_contacts=12)
+    _no_warnings(check_env, env.unwrapped, warn=True)
+    env.close()
+
+
+def test_registration_is_idempotent_and_make_takes_the_documented_arguments():
+    tactile_env.register_envs()
+    env = gym.make("TactileExplore-v0", object="arch", max_contacts=150)
+    assert env.unwrapped.max_contacts == 150
+    assert env.unwrapped.object_spec == "arch"
+    env.close()
+
+
+def _rollout(env, seed, n_steps, actions_seed=0):
+    observation, info = env.reset(seed=seed)
+    trace = [(observation, info)]
+    actions = np.random.default_rng(actions_seed).uniform(-1.0, 1.0, size=(n_steps, 2)).astype(np.float32)
+    for action in actions:
+        trace.append(env.step(action))
+    return trace
+
+
+def _same(a, b):
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_same_seed_same_rollout_step_by_step_with_noise_on():
+    kwargs = {"max_contacts": 15, "contact_noise_m": 0.0005, "taxel_noise": 2.0}
+    first, second = gym.make("TactileExplore-v0", **kwargs), gym.make("TactileExplore-v0", **kwargs)
+    for step_a, step_b in zip(_rollout(first, 7, 15), _rollout(second, 7, 15), strict=True):
+        assert _same(step_a, step_b)
+    other = _rollout(first, 8, 15)
+    again = _rollout(second, 7, 15)
+    assert not _same(other[-1][4]["contact"], again[-1][4]["contact"])
+    first.close()
+    second.close()
+
+
+def test_random_pose_differs_between_seeds_and_repeats_with_a_seed():
+    env = gym.make("TactileExplore-v0", object="block", random_pose=True, max_contacts=3, ground_truth_spacing_m=0.005)
+    env.reset(seed=1)
+    pose_one = env.unwrapped.mesh.vertices_m.copy()
+    env.reset(seed=2)
+    assert not np.allclose(env.unwrapped.mesh.vertices_m, pose_one)
+    env.reset(seed=1)
+    np.testing.assert_array_equal(env.unwrapped.mesh.vertices_m, pose_one)
+    env.close()
+
+
+def test_observations_stay_in_their_space_and_the_episode_truncates():
+    env = gym.make("TactileExplore-v0", max_contacts=20)
+    observation, info = env.reset(seed=0)
+    assert env.observation_space.contains(observation)
+    total_reward = 0.0
+    for step in range(20):
+        observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(observation)
+        assert not terminated
+        assert truncated == (step == 19)
+        total_reward += reward
+        assert int(observation["contact_mask"].sum()) == step + 1
+    # The rewards telescope: their sum is the start RMSE minus the final RMSE.
+    assert total_reward == pytest.approx(info["start_rmse"] - info["rmse"], abs=1e-9)
+    for key in ("rmse", "contact", "waypoint", "on_object", "taps", "robot_time", "taxels"):
+        assert key in info
+    assert info["taxels"].shape == (12,) and np.all((info["taxels"] >= 0) & (info["taxels"] <= 250))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(env.action_space.sample())
+    env.close()
+
+
+def test_start_rmse_is_that_of_the_flat_table():
+    env = TactileExploreEnv(object="arch")
+    _, info = env.reset(seed=0)
+    truth = env.truth.surface_m
+    assert info["rmse"] == pytest.approx(np.sqrt(np.mean(truth**2)) * 1000.0)
+    assert info["rmse"] > 5.0
+    env.close()
+
+
+def test_action_mapping_and_clipping():
+    env = TactileExploreEnv(max_contacts=5)
+    np.testing.assert_allclose(env.action_to_xy_m(np.array([-1.0, -1.0])), [0.0, 0.0])
+    np.testing.assert_allclose(env.action_to_xy_m(np.array([1.0, 1.0])), [0.13, 0.10])
+    np.testing.assert_allclose(env.xy_m_to_action(np.array([0.065, 0.05])), [0.0, 0.0], atol=1e-7)
+    env.reset(seed=0)
+    *_, info = env.step(np.array([3.0, -0.5], dtype=np.float32))
+    assert info["action_clipped"]
+    np.testing.assert_allclose(info["waypoint"], [0.13, 0.025])
+    *_, info = env.step(np.array([0.5, -0.5], dtype=np.float32))
+    assert not info["action_clipped"]
+    for bad in ([np.nan, 0.0], [0.0, np.inf]):
+        with pytest.raises(ValueError, match="finite"):
+            env.step(np.array(bad, dtype=np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3, dtype=np.float32))
+    env.close()
+
+
+def _box_file(tmp_path, extents_mm, name="box.obj"):
+    box = trimesh.creation.box(extents=extents_mm)
+    path = tmp_path / name
+    box.export(path)
+    return path
+
+
+def test_contacts_on_known_surfaces_lie_on_them(tmp_path):
+    # A 40 x 30 x 20 mm box given in millimetres: fitted (scale 1e-3 set explicitly) and centred.
+    path = _box_file(tmp_path, [40.0, 30.0, 20.0])
+    env = TactileExploreEnv(object=str(path), mesh_scale=0.001, max_contacts=10)
+    env.reset(seed=0)
+    top_m = env.mesh.vertices_m[:, 2].max()
+    assert top_m == pytest.approx(0.020, abs=1e-6)
+    on_top = env.xy_m_to_action(np.array([0.065, 0.05]))
+    *_, info = env.step(on_top)
+    assert info["on_object"] and abs(info["contact"][2] - top_m) < 0.0005
+    assert info["taps"] == 2  # 40 mm to descend with 20 mm extensions
+    *_, info = env.step(env.xy_m_to_action(np.array([0.01, 0.01])))
+    assert not info["on_object"] and abs(info["contact"][2]) < 0.0005
+    assert info["taps"] == 3
+    np.testing.assert_allclose(info["contact"][:2], [0.01, 0.01], atol=0.0005)
+    # Beside the box's edge the pad meets the edge, not the waypoint: the contact is on the box.
+    *_, info = env.step(env.xy_m_to_action(np.array([0.065 - 0.020 - 0.003, 0.05])))
+    assert info["on_object"] and info["contact"][0] == pytest.approx(0.045, abs=0.0005)
+    env.close()
+
+
+def test_contacts_on_a_slope_lie_on_the_plane(tmp_path):
+    # A wedge in millimetres, placed as given (fit_mesh=False): its top face is z = 30 (1 - (x - 30) / 60).
+    base = np.array([[0, 0, 0], [60, 0, 0], [0, 40, 0], [60, 40, 0], [0, 0, 30], [0, 40, 30]], dtype=float)
+    wedge = trimesh.Trimesh(
+        vertices=base + [30.0, 30.0, 0.0],
+        faces=[[0, 2, 1], [1, 2, 3], [0, 1, 4], [2, 5, 3], [0, 4, 5], [0, 5, 2], [1, 3, 5], [1, 5, 4]],
+    )
+    path = tmp_path / "wedge.stl"
+    wedge.export(path)
+    env = TactileExploreEnv(object=str(path), mesh_scale=0.001, fit_mesh=False, max_contacts=10)
+    env.reset(seed=0)
+    for x_m in (0.045, 0.06, 0.075):
+        *_, info = env.step(env.xy_m_to_action(np.array([x_m, 0.05])))
+        contact = info["contact"]
+        assert info["on_object"]
+        assert abs(contact[2] - 0.030 * (1 - (contact[0] - 0.030) / 0.060)) < 0.0005
+        # On a slope the pad touches uphill of the waypoint, not under it.
+        assert contact[0] < x_m
+    env.close()
+
+
+@pytest.mark.parametrize("name", OBJECT_NAMES)
+def test_every_builtin_object_gives_an_episode(name):
+    env = gym.make("TactileExplore-v0", object=name, max_contacts=10)
+    observation, info = env.reset(seed=0)
+    assert info["rmse"] > 3.0
+    rewards = [env.step(env.action_space.sample())[1] for _ in range(10)]
+    assert env.unwrapped.rmse < info["rmse"]
+    assert np.isfinite(rewards).all()
+    # The benchmark scan hits the object where the object is.
+    assert env.unwrapped.truth.grid_on_object.any() and not env.unwrapped.truth.grid_on_object.all()
+    env.close()
+
+
+def test_procedural_objects_change_on_reset_and_reset_can_switch_objects():
+    env = TactileExploreEnv(object="random", max_contacts=3, ground_truth_spacing_m=0.005)
+    env.reset(seed=0)
+    first = env.mesh.name
+    env.reset()
+    assert env.mesh.name != first and env.mesh.name.startswith("random:train:")
+    env.reset(options={"object": "random-test:3"})
+    assert env.mesh.name == "random:test:3"
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"objet": "arch"})
+    env.close()
+
+
+def test_bad_arguments_fail_at_construction_with_clear_messages(tmp_path):
+    with pytest.raises(ValueError, match="arch"):
+        TactileExploreEnv(object="teapot")
+    with pytest.raises(FileNotFoundError, match="missing.obj"):
+        TactileExploreEnv(object=str(tmp_path / "missing.obj"))
+    broken = tmp_path / "broken.stl"
+    broken.write_text("this is not a mesh")
+    with pytest.raises(ValueError, match="broken.stl"):
+        TactileExploreEnv(object=str(broken))
+    for bad in (0, -3, 2.5):
+        with pytest.raises(ValueError, match="max_contacts"):
+            TactileExploreEnv(max_contacts=bad)
+    with pytest.raises(ValueError, match="render_mode"):
+        TactileExploreEnv(render_mode="window")
+    with pytest.raises(ValueError, match="contact_noise_m"):
+        TactileExploreEnv(contact_noise_m=-1.0)
+    with pytest.raises(ValueError, match="size_x_m"):
+        tactile_env.Workspace(size_x_m=0.0)
+
+
+def test_rgb_array_render_shows_the_scene_and_contacts():
+    env = gym.make("TactileExplore-v0", render_mode="rgb_array", max_contacts=5, image_size_px=96)
+    env.reset(seed=0)
+    before = env.render()
+    for _ in range(5):
+        env.step(env.unwrapped.xy_m_to_action(np.array([0.065, 0.05])))
+    after = env.render()
+    assert before.shape == (96, 96, 3) and before.dtype == np.uint8
+    assert before.std() > 5.0  # not a blank image
+    assert np.any(before != after)  # the contact markers are drawn
+    env.close()
+
+
+def test_close_twice_is_safe_and_disconnects():
+    env = TactileExploreEnv(max_contacts=2)
+    client = env._simulation.client_id
+    env.close()
+    env.close()
+    assert not pybullet.isConnected(physicsClientId=client)
+
+
+def _rss_mb():
+    with open("/proc/self/statm") as statm:
+        return int(statm.read().split()[1]) * 4096 / 2**20
+
+
+def test_creating_and_closing_200_envs_leaves_memory_flat_and_no_client_connected():
+    clients = []
+
+    def cycle(n):
+        for _ in range(n):
+            env = TactileExploreEnv(max_contacts=2)
+            clients.append(env._simulation.client_id)
+            env.close()
+        gc.collect()
+
+    cycle(20)  # warm-up: caches, allocator arenas
+    start_mb = _rss_mb()
+    cycle(180)
+    growth_mb = _rss_mb() - start_mb
+    assert growth_mb < 30.0, f"memory grew by {growth_mb:.1f} MB over 180 envs"
+    assert not any(pybullet.isConnected(physicsClientId=c) for c in clients)
