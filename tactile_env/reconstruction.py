@@ -42,10 +42,13 @@ Degenerate inputs
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 DUPLICATE_TOLERANCE_M = 1e-9
+_BASE_STATE_CACHE: dict[str, tuple] = {}
 
 
 def natural_neighbour(
@@ -158,25 +161,32 @@ class IncrementalNaturalNeighbour:
         self.query_xy = np.asarray(query_xy, dtype=float)
         self._base_xy = np.asarray(base_xy, dtype=float)
         self._base_z = np.asarray(base_z, dtype=float)
-        self._query_tree = cKDTree(self.query_xy)
         self._xy = self._base_xy.copy()
         self._z_sum = self._base_z.copy()
         self._count = np.ones(len(self._base_z))
+        # Every env of a process starts from the same base state: build it once.
+        key = hashlib.sha1(b"".join(np.ascontiguousarray(a).tobytes() for a in (query_xy, base_xy, base_z))).hexdigest()
+        if key not in _BASE_STATE_CACHE:
+            _BASE_STATE_CACHE[key] = self._base_state_for()
+        self._base_state = _BASE_STATE_CACHE[key]
+        self.reset()
+
+    def _base_state_for(self) -> tuple:
+        self._query_tree = cKDTree(self.query_xy)
         self._triangulate()
         _, boundary_distance = _hull_boundary_interpolation(self._triangulation, self._base_z, self.query_xy)
         if np.any(self._triangulation.find_simplex(self.query_xy) < 0) or np.any(boundary_distance <= DUPLICATE_TOLERANCE_M):
             raise ValueError("every query point must lie strictly inside the convex hull of base_xy")
         self._values = np.zeros(len(self.query_xy))
         self._recompute(np.arange(len(self.query_xy)))
-        # The base state is the start of every episode: keep it to restore it cheaply.
-        self._base_state = (self._triangulation, self._geometry, self._triangle_keys, self._values.copy())
+        return self._query_tree, self._triangulation, self._geometry, self._triangle_keys, self._values.copy()
 
     def reset(self) -> None:
         """Forget every added site: back to the base sites only."""
         self._xy = self._base_xy.copy()
         self._z_sum = self._base_z.copy()
         self._count = np.ones(len(self._base_z))
-        self._triangulation, self._geometry, self._triangle_keys, base_values = self._base_state
+        self._query_tree, self._triangulation, self._geometry, self._triangle_keys, base_values = self._base_state
         self._values = base_values.copy()
 
     @property

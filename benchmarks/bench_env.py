@@ -1,0 +1,101 @@
+"""Speed of TactileExplore-v0: one step split into its parts, construction and reset.
+
+Prints medians over several episodes of random waypoints. Run: ``python benchmarks/bench_env.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from tactile_env.env import TactileExploreEnv
+from tactile_env.reconstruction import natural_neighbour, padding_points, rmse_mm
+
+CHECKPOINTS = (10, 50, 150)
+
+
+def _timed(function, *args):
+    start = time.perf_counter()
+    result = function(*args)
+    return result, 1000.0 * (time.perf_counter() - start)
+
+
+def step_breakdown(object_name: str, episodes: int) -> dict[str, dict[int, list[float]]]:
+    """Per checkpoint: times [ms] of tap, incremental reconstruction, RMSE, whole env.step, full recomputation."""
+    parts = ("tap", "reconstruction", "rmse", "step", "full_recompute")
+    times = {part: {n: [] for n in CHECKPOINTS} for part in parts}
+    env = TactileExploreEnv(object=object_name, max_contacts=max(CHECKPOINTS))
+    workspace = env.workspace
+    padding = padding_points(workspace.low_xy_m, workspace.high_xy_m)
+    for episode in range(episodes):
+        actions = np.random.default_rng(episode).uniform(-1, 1, size=(max(CHECKPOINTS), 2)).astype(np.float32)
+        # The parts, called as env.step calls them, on one episode ...
+        env.reset(seed=episode)
+        finger, surface, truth = env._finger, env._surface, env.truth.surface_m
+        contacts = []
+        for k, action in enumerate(actions, start=1):
+            result, tap_ms = _timed(finger.tap, workspace.action_to_xy_m(action))
+            _, reconstruction_ms = _timed(surface.add, result.contact_m[:2], result.contact_m[2])
+            _, rmse_ms = _timed(rmse_mm, surface.values, truth)
+            contacts.append(result.contact_m)
+            if k in CHECKPOINTS:
+                times["tap"][k].append(tap_ms)
+                times["reconstruction"][k].append(reconstruction_ms)
+                times["rmse"][k].append(rmse_ms)
+                sites = np.vstack([padding, np.array(contacts)[:, :2]])
+                values = np.concatenate([np.zeros(len(padding)), np.array(contacts)[:, 2]])
+                _, full_ms = _timed(natural_neighbour, sites, values, workspace.query_xy_m)
+                times["full_recompute"][k].append(full_ms)
+        # ... and the whole step, on the same episode again.
+        env.reset(seed=episode)
+        for k, action in enumerate(actions, start=1):
+            _, step_ms = _timed(env.step, action)
+            if k in CHECKPOINTS:
+                times["step"][k].append(step_ms)
+    env.close()
+    return times
+
+
+def construction_and_reset(object_name: str, repeats: int) -> tuple[list[float], list[float], float]:
+    """Times [ms] of env construction, of reset with the ground truth cached, and of the first reset."""
+    first_env, first_ms = _timed(TactileExploreEnv, object_name)
+    _, first_reset_ms = _timed(first_env.reset)
+    first_env.close()
+    constructions, resets = [], []
+    for seed in range(repeats):
+        env, ms = _timed(TactileExploreEnv, object_name)
+        constructions.append(ms)
+        env.reset(seed=seed)
+        for _ in range(5):
+            env.step(env.action_space.sample())
+        _, ms = _timed(env.reset)
+        resets.append(ms)
+        env.close()
+    return constructions, resets, first_ms + first_reset_ms
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--object", default="arch")
+    parser.add_argument("--episodes", type=int, default=5)
+    args = parser.parse_args()
+    constructions, resets, first_ms = construction_and_reset(args.object, 10)
+    print(f"object {args.object}: first construction + reset (ground truth from the disk cache or computed) {first_ms:.0f} ms")
+    print(f"env construction: median {np.median(constructions):.1f} ms")
+    print(f"reset (ground truth cached): median {np.median(resets):.1f} ms")
+    times = step_breakdown(args.object, args.episodes)
+    print(f"\nmedian step time [ms] over {args.episodes} episodes of random waypoints")
+    header = "contacts  step   tap  reconstruction  rmse  | full recomputation"
+    print(header)
+    for n in CHECKPOINTS:
+        row = {part: np.median(values[n]) for part, values in times.items()}
+        print(
+            f"{n:8d}  {row['step']:5.2f}  {row['tap']:4.2f}  {row['reconstruction']:14.2f}  {row['rmse']:4.2f}"
+            f"  | {row['full_recompute']:6.2f}"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,73 @@
+"""The paper's figures from benchmark curves: Fig. 7 (RMSE against contacts) and Fig. 8 (where contacts fell)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from tactile_bench.summary import Curves, average_curves
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_rmse_curves(curves: Curves, path: Path) -> Path:
+    """Fig. 7: mean RMSE with a shaded one-std band, one line per agent, one panel per object plus the average."""
+    plt = _pyplot()
+    panels = [*curves.objects, "average"]
+    columns = min(4, len(panels))
+    rows = int(np.ceil(len(panels) / columns))
+    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.3 * rows), squeeze=False, sharex=True)
+    for axis, panel in zip(axes.ravel(), panels, strict=False):
+        for agent in curves.agents:
+            rmse = average_curves(curves, agent) if panel == "average" else curves.rmse_mm.get((panel, agent))
+            if rmse is None:
+                continue
+            steps = np.arange(rmse.shape[1])
+            mean, std = rmse.mean(axis=0), rmse.std(axis=0)
+            (line,) = axis.plot(steps, mean, label=agent, lw=1.6)
+            axis.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
+        axis.set_title(panel if panel != "average" else "average over objects")
+        axis.set_xlabel("contacts")
+        axis.set_ylabel("RMSE [mm]")
+        axis.grid(alpha=0.3)
+    for axis in axes.ravel()[len(panels) :]:
+        axis.axis("off")
+    axes.ravel()[0].legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def plot_contact_locations(curves: Curves, height_maps_m: dict[str, np.ndarray], extent_m: tuple[float, float],
+                           path: Path, run: int = 0) -> Path:  # fmt: skip
+    """Fig. 8: the contacts of one run over each object's benchmark height map; one row per object, one column per agent."""
+    plt = _pyplot()
+    rows, columns = len(curves.objects), len(curves.agents)
+    figure, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 2.6 * rows), squeeze=False)
+    for i, obj in enumerate(curves.objects):
+        for j, agent in enumerate(curves.agents):
+            axis = axes[i, j]
+            height = height_maps_m.get(obj)
+            if height is not None:
+                axis.imshow(1000 * height.T, origin="lower", extent=(0, 1000 * extent_m[0], 0, 1000 * extent_m[1]),
+                            cmap="Greys", vmin=0)  # fmt: skip
+            contacts = curves.contacts_xy.get((obj, agent))
+            if contacts:
+                xy = 1000 * contacts[min(run, len(contacts) - 1)]
+                axis.scatter(xy[:, 0], xy[:, 1], s=6, c="tab:red")
+            axis.set_title(f"{obj} · {agent}", fontsize=9)
+            axis.set_xticks([])
+            axis.set_yticks([])
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path

@@ -1,0 +1,79 @@
+"""One episode, shown frame by frame: the scene, the reconstruction, the agent's map and the next waypoint."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tactile_bench.runner import make_agent
+
+
+def run_and_show(agent_spec: str, object_spec: str, contacts: int, seed: int, video: str | None,
+                 frame_every: int = 1) -> list[dict[str, Any]]:  # fmt: skip
+    """Run one episode; with ``video`` write a GIF there. Returns one row per contact."""
+    from tactile_env.env import TactileExploreEnv
+
+    env = TactileExploreEnv(object=object_spec, max_contacts=contacts, render_mode="rgb_array" if video else None,
+                            image_size_px=320)  # fmt: skip
+    agent = make_agent(agent_spec, env, seed)
+    observation, info = env.reset(seed=seed)
+    agent.reset()
+    frames, rows = [], []
+    try:
+        for step in range(1, contacts + 1):
+            action, _ = agent.predict(observation)
+            if video and (step % frame_every == 0 or step == 1):
+                frames.append(_frame(env, agent, env.action_to_xy_m(action), step - 1, info["rmse"]))
+            observation, _, _, _, info = env.step(action)
+            rows.append({"step": step, "rmse_mm": info["rmse"], "on_object": info["on_object"]})
+        if video:
+            frames.append(_frame(env, agent, None, contacts, info["rmse"]))
+            _write_gif(frames, Path(video))
+    finally:
+        env.close()
+    return rows
+
+
+def _frame(env, agent, next_xy_m: np.ndarray | None, n_contacts: int, rmse_mm: float) -> np.ndarray:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = env.workspace.query_grid_n
+    extent = (0, 1000 * env.workspace.size_x_m, 0, 1000 * env.workspace.size_y_m)
+    figure, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+    axes[0].imshow(env.render())
+    axes[0].set_title(f"scene: {n_contacts} contacts, RMSE {rmse_mm:.2f} mm", fontsize=9)
+    axes[1].imshow(1000 * env.reconstruction_m.reshape(n, n).T, origin="lower", extent=extent, cmap="viridis",
+                   vmin=0, vmax=1000 * max(env.truth.surface_m.max(), 1e-3))  # fmt: skip
+    axes[1].set_title("reconstruction [mm]", fontsize=9)
+    scores = agent.last_scores_ if hasattr(agent, "last_scores_") else None
+    if scores is not None:
+        axes[2].imshow(np.asarray(scores).T, origin="lower", extent=extent, cmap="magma")
+        axes[2].set_title(f"{type(agent).__name__}: the map it minimises or maximises", fontsize=9)
+    else:
+        axes[2].set_title(f"{type(agent).__name__}: no decision map", fontsize=9)
+    for axis in axes[1:]:
+        contacts = env.contacts_m
+        if len(contacts):
+            axis.scatter(1000 * contacts[:, 0], 1000 * contacts[:, 1], s=5, c="white", edgecolors="k", linewidths=0.3)
+        if next_xy_m is not None:
+            axis.scatter([1000 * next_xy_m[0]], [1000 * next_xy_m[1]], marker="x", s=60, c="red")
+        axis.set_xlabel("x [mm]")
+    axes[0].axis("off")
+    figure.tight_layout()
+    figure.canvas.draw()
+    image = np.asarray(figure.canvas.buffer_rgba())[:, :, :3].copy()
+    plt.close(figure)
+    return image
+
+
+def _write_gif(frames: list[np.ndarray], path: Path) -> None:
+    from PIL import Image
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images = [Image.fromarray(frame) for frame in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=250, loop=0)
