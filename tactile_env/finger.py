@@ -90,7 +90,7 @@ class FingerConfig:
         a, b = self.semi_axes_m
         return self.pad_sag_m * ((np.asarray(u_m) / a) ** 2 + (np.asarray(v_m) / b) ** 2)
 
-    def hull_vertices_m(self, rings: int = 8, segments: int = 32) -> np.ndarray:
+    def hull_vertices_m(self, rings: int = 4, segments: int = 16) -> np.ndarray:
         """Vertices whose convex hull is the fingertip, in its frame, shape (n, 3) [m]."""
         a, b = self.semi_axes_m
         angles = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
@@ -172,9 +172,9 @@ class Finger:
         hull_vertices_m = config.hull_vertices_m()
         simulation.set_finger(hull_vertices_m, config.hull_faces(hull_vertices_m))
         self._taxels_local_m = config.taxel_positions_m()
-        centre_weights = self._taxel_weights(np.zeros((1, 3)))
+        self._centre_weight_sum = float(self._taxel_weights(np.zeros((1, 3))).sum())
         # Calibration: a press at the pad centre reads its true force (the "learned correlation").
-        self._force_per_reading = 1.0 / (config.gain_per_n * centre_weights.sum())
+        self._force_per_reading = 1.0 / (config.gain_per_n * self._centre_weight_sum)
         self._offsets_cells, self._pad_heights_m, _ = config.pad_envelope(self.ENVELOPE_CELL_M)
         self._surface_m: np.ndarray | None = None
         self._hand_xy_m = np.array([0.5 * workspace.size_x_m, 0.5 * workspace.size_y_m])
@@ -231,8 +231,8 @@ class Finger:
         """Run the tapping strategy at a waypoint (x, y) [m] until a contact registers."""
         config = self.config
         xy = np.asarray(waypoint_xy_m, dtype=float)
-        touch_height_m = self._first_touch_m(xy)
-        press_m, points, taxels, force_n = self._press(xy, touch_height_m)
+        touch_height_m, touch_point_m = self._first_touch_m(xy)
+        press_m, points, taxels, force_n = self._press(xy, touch_height_m, touch_point_m)
         detection_height_m = touch_height_m - press_m
         top_m = self.workspace.height_m
         # Fig. 6: each extension covers extension_m; the surface is first touched in the k-th
@@ -265,57 +265,63 @@ class Finger:
             finger_height_m=detection_height_m,
         )
 
-    def _first_touch_m(self, xy: np.ndarray) -> float:
-        """Exact first-touch height, from just above the ray estimate.
+    def _first_touch_m(self, xy: np.ndarray) -> tuple[float, np.ndarray | None]:
+        """Exact first-touch height, and the touching point of the fingertip (world frame, or None).
 
-        Conservative advancement (moving down by the Euclidean separation can never make the
-        bodies interpenetrate) converges in a few steps when the surface below faces up; when
-        the pad only grazes a wall beside it the separation stays small and the advance
-        stalls, so after a few steps we bracket the touch and bisect instead.
+        The ray estimate is an upper bound of the touch height and usually exact, so we start
+        just above it. Conservative advancement (moving down by the Euclidean separation can
+        never make the bodies interpenetrate) then converges in a few steps when the surface
+        below faces up; when the pad only grazes a wall beside it the separation stays small
+        and the advance stalls, so after a few steps we bracket the touch and bisect instead.
         """
         tolerance = self.config.contact_tolerance_m
-        search_m = 0.003
-        height = min(self.first_touch_estimate_m(xy) + 0.001, self.workspace.height_m + 0.01)
-        distance = self._separation_m(xy, height, search_m)
+        search_m = 0.0015
+        height = min(self.first_touch_estimate_m(xy) + 0.5 * tolerance, self.workspace.height_m + 0.01)
+        distance, where = self._separation_m(xy, height, search_m)
         while distance <= 0.0:  # the estimate was low: back off until the bodies are apart
             height += 0.002
-            distance = self._separation_m(xy, height, search_m)
-        for _ in range(8):
+            distance, where = self._separation_m(xy, height, search_m)
+        for _ in range(6):
             if distance <= tolerance:
-                return height
+                return height, where
             height -= distance
-            distance = self._separation_m(xy, height, search_m)
+            distance, where = self._separation_m(xy, height, search_m)
         if distance <= tolerance:
-            return height
+            return height, where
         upper, step = height, 0.001
         lower = upper - step
-        while self._separation_m(xy, lower, search_m) > 0.0:
+        while self._separation_m(xy, lower, search_m)[0] > 0.0:
             upper, step = lower, 2.0 * step
             lower = upper - step
         while upper - lower > tolerance:
             middle = 0.5 * (upper + lower)
-            if self._separation_m(xy, middle, search_m) > 0.0:
+            if self._separation_m(xy, middle, search_m)[0] > 0.0:
                 upper = middle
             else:
                 lower = middle
-        return upper
+        return upper, None
 
-    def _separation_m(self, xy: np.ndarray, height_m: float, search_m: float) -> float:
+    def _separation_m(self, xy: np.ndarray, height_m: float, search_m: float) -> tuple[float, np.ndarray | None]:
         self.simulation.place_finger(np.array([xy[0], xy[1], height_m]))
-        points = self.simulation.closest_points(search_m)
-        if not points:
-            return search_m
-        return min(p.distance_m for p in points)
+        return self.simulation.nearest_point(search_m)
 
-    def _press(self, xy: np.ndarray, touch_height_m: float) -> tuple[float, list[ContactPoint], np.ndarray, float]:
-        """Press from first touch until the force estimated from the taxels exceeds the threshold."""
+    def _press(self, xy: np.ndarray, touch_height_m: float, touch_point_m: np.ndarray | None
+               ) -> tuple[float, list[ContactPoint], np.ndarray, float]:  # fmt: skip
+        """Press from first touch until the force estimated from the taxels exceeds the threshold.
+
+        The force estimate is about linear in the press depth, with a slope set by where on the
+        pad the touch is; the first press aims at the threshold from that, the next ones correct.
+        """
         config = self.config
-        press_m = 0.5 * config.force_threshold_n / config.stiffness_n_m
+        sensitivity = 1.0
+        if touch_point_m is not None:
+            local = (touch_point_m - np.array([xy[0], xy[1], touch_height_m]))[None, :]
+            sensitivity = max(float(self._taxel_weights(local).sum() / self._centre_weight_sum), 0.05)
+        press_m = min(1.02 * config.force_threshold_n / (config.stiffness_n_m * sensitivity), config.max_press_m)
         points, taxels, force_n = self._reading(xy, touch_height_m, press_m)
         for _ in range(12):
             if force_n >= config.force_threshold_n or press_m >= config.max_press_m:
                 break
-            # The force is about linear in the press depth: aim at the threshold, slightly beyond.
             ratio = config.force_threshold_n / force_n if force_n > 0.0 else 4.0
             press_m = min(press_m * min(max(1.05 * ratio, 1.05), 4.0), config.max_press_m)
             points, taxels, force_n = self._reading(xy, touch_height_m, press_m)

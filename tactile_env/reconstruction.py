@@ -226,6 +226,17 @@ class IncrementalNaturalNeighbour:
         self._recompute(affected)
         return affected
 
+    def values_with(self, xy: np.ndarray, z: float) -> np.ndarray:
+        """The surface (m,) that :meth:`add` of (xy, z) would give, leaving this surface unchanged."""
+        saved = (self._xy, self._z_sum.copy(), self._count.copy(), self._triangulation, self._geometry, self._triangle_keys)
+        saved_values = self._values.copy()
+        try:
+            self.add(xy, z)
+            return self._values
+        finally:
+            self._xy, self._z_sum, self._count, self._triangulation, self._geometry, self._triangle_keys = saved
+            self._values = saved_values
+
     def _triangulate(self) -> None:
         self._triangulation = Delaunay(self._xy)
         self._geometry = _TriangulationGeometry(self._triangulation)

@@ -133,6 +133,22 @@ class Simulation:
                 )
         return points
 
+    def nearest_point(self, max_distance_m: float) -> tuple[float, np.ndarray | None]:
+        """Smallest signed distance [m] from the fingertip to the object or table, and where on the fingertip.
+
+        Returns ``(max_distance_m, None)`` when nothing is closer than ``max_distance_m``.
+        """
+        client = self._connected()
+        finger = self._bodies["finger"]
+        smallest, where = max_distance_m, None
+        for name in (OBJECT_NAME, TABLE_NAME):
+            body = self._bodies.get(name)
+            if body is not None:
+                for row in client.getClosestPoints(finger, body, max_distance_m):
+                    if row[8] < smallest:
+                        smallest, where = row[8], row[5]
+        return smallest, None if where is None else np.array(where)
+
     def surface_heights(self, xy_m: np.ndarray, z_from_m: float) -> np.ndarray:
         """Height [m] of the first surface (object or table) hit by vertical rays cast down from ``z_from_m``.
 
