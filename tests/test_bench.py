@@ -1,0 +1,109 @@
+"""The benchmark runner: CSV schema, shared seeds, resume after interruption, failures, Ray, CLI errors."""
+
+import csv
+import json
+
+import pytest
+
+from tactile_bench import cli
+from tactile_bench.runner import RESULT_COLUMNS, plan, run_benchmark
+from tactile_bench.summary import load_curves, summarise
+
+
+def _rows(path):
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_results_csv_schema_and_shared_seeds(tmp_path):
+    specs = plan(["arch"], ["random", "grid"], runs=2, contacts=5, base_seed=0)
+    assert {s.seed for s in specs if s.run == 0} == {specs[0].seed}  # every agent meets the same episode
+    assert specs[0].seed != [s for s in specs if s.run == 1][0].seed
+    counts = run_benchmark(specs, tmp_path, jobs=1)
+    assert counts == {"skipped": 0, "done": 4, "failed": 0}
+    with (tmp_path / "results.csv").open(newline="") as handle:
+        header = next(csv.reader(handle))
+    assert tuple(header) == RESULT_COLUMNS
+    rows = _rows(tmp_path / "results.csv")
+    assert len(rows) == 4 * 5
+    assert [int(r["step"]) for r in rows[:5]] == [1, 2, 3, 4, 5]
+    for row in rows:
+        assert float(row["rmse_mm"]) >= 0 and row["on_object"] in ("0", "1") and int(row["taps"]) >= 1
+    curves = load_curves(tmp_path / "results.csv")
+    summary = summarise(curves, target_rmse_mm=3.0)
+    assert set(summary["objects"]) == {"arch", "average"}
+    assert summary["objects"]["arch"]["random"]["runs"] == 2
+
+
+def test_interrupted_benchmark_resumes_without_losing_finished_runs(tmp_path):
+    specs = plan(["arch"], ["random"], runs=3, contacts=4, base_seed=1)
+
+    def interrupt(outcome):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_benchmark(specs, tmp_path, jobs=1, progress=interrupt)
+    finished = list((tmp_path / "runs").glob("*.csv"))
+    assert len(finished) == 1
+    first_content = finished[0].read_text()
+    counts = run_benchmark(specs, tmp_path, jobs=1)
+    assert counts == {"skipped": 1, "done": 2, "failed": 0}
+    assert finished[0].read_text() == first_content
+    assert len(_rows(tmp_path / "results.csv")) == 3 * 4
+
+
+def test_a_failing_run_is_reported_and_the_others_kept(tmp_path):
+    specs = plan(["arch"], ["random", "learned:/nonexistent/model.zip"], runs=1, contacts=3, base_seed=0)
+    counts = run_benchmark(specs, tmp_path, jobs=1)
+    assert counts["done"] == 1 and counts["failed"] == 1
+    errors = _rows(tmp_path / "errors.csv")
+    assert errors[0]["agent"] == "learned:/nonexistent/model.zip" and "Error" in errors[0]["error"]
+    assert {r["agent"] for r in _rows(tmp_path / "results.csv")} == {"random"}
+
+
+def test_joblib_and_serial_runs_give_the_same_results(tmp_path):
+    specs = plan(["block"], ["random", "gpr"], runs=1, contacts=6, base_seed=2)
+    run_benchmark(specs, tmp_path / "serial", jobs=1)
+    run_benchmark(specs, tmp_path / "parallel", jobs=2)
+    drop = ("decision_ms",)
+    serial = [{k: v for k, v in r.items() if k not in drop} for r in _rows(tmp_path / "serial" / "results.csv")]
+    parallel = [{k: v for k, v in r.items() if k not in drop} for r in _rows(tmp_path / "parallel" / "results.csv")]
+    assert serial == parallel
+
+
+def test_ray_backend_runs_the_same_function(tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=1, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
+    try:
+        specs = plan(["arch"], ["random"], runs=2, contacts=3, base_seed=0)
+        counts = run_benchmark(specs, tmp_path, backend="ray")
+        assert counts["done"] == 2
+        assert len(_rows(tmp_path / "results.csv")) == 6
+    finally:
+        ray.shutdown()
+
+
+def test_cli_benchmark_writes_summary_and_plots(tmp_path, capsys):
+    out = tmp_path / "out"
+    code = cli.main(["benchmark", "--objects", "arch", "--agents", "random,grid", "--runs", "1", "--contacts", "4",
+                     "--jobs", "1", "--out", str(out)])  # fmt: skip
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "| arch | random |" in printed
+    for name in ("results.csv", "summary.json", "summary.md", "rmse_curves.png", "contact_locations.png"):
+        assert (out / name).exists(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["objects"]["arch"]["grid"]["runs"] == 1
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["benchmark", "--agents", "gpx"], "unknown agent 'gpx'"),
+        (["benchmark", "--objects", "teapot"], "teapot"),
+        (["benchmark", "--objects", "random"], "random:SEED"),
+    ],
+)
+def test_cli_rejects_bad_specs_with_a_clear_message(argv, message):
+    with pytest.raises(SystemExit, match=message):
+        cli.main(argv)
