@@ -499,17 +499,17 @@ def _parse_procedural_spec(spec: str, rng: np.random.Generator | None) -> tuple[
     return family, int(seed)
 
 
-def _box_primitive(
-    gen: np.random.Generator, size_m: Callable[[float], float], height_m: Callable[[float], float]
-) -> Mesh:
+_Length = Callable[[float], float]
+"""Maps a uniform draw in [0, 1) to a length [m]."""
+
+
+def _box_primitive(gen: np.random.Generator, size_m: _Length, height_m: _Length) -> Mesh:
     u = gen.random(3)
     half = 0.5 * size_m(u[0])
     return _extrude_profile(np.array([-half, half]), np.full(2, height_m(u[2])), size_m(u[1]))
 
 
-def _prism_primitive(
-    gen: np.random.Generator, size_m: Callable[[float], float], height_m: Callable[[float], float]
-) -> Mesh:
+def _prism_primitive(gen: np.random.Generator, size_m: _Length, height_m: _Length) -> Mesh:
     """A triangular prism lying on a side face: its ridge runs along y, the apex anywhere in the middle half."""
     u = gen.random(4)
     length = size_m(u[0])
@@ -518,23 +518,19 @@ def _prism_primitive(
     return _extrude_profile(x, np.array([0.0, height_m(u[2]), 0.0]), size_m(u[1]))
 
 
-def _ramp_primitive(
-    gen: np.random.Generator, size_m: Callable[[float], float], height_m: Callable[[float], float]
-) -> Mesh:
+def _ramp_primitive(gen: np.random.Generator, size_m: _Length, height_m: _Length) -> Mesh:
     """A wedge rising from the table to a vertical back wall."""
     u = gen.random(3)
     half = 0.5 * size_m(u[0])
     return _extrude_profile(np.array([-half, half]), np.array([0.0, height_m(u[2])]), size_m(u[1]))
 
 
-def _bump_primitive(
-    gen: np.random.Generator, size_m: Callable[[float], float], height_m: Callable[[float], float]
-) -> Mesh:
+def _bump_primitive(gen: np.random.Generator, size_m: _Length, height_m: _Length) -> Mesh:
     u = gen.random(3)
     return _cosine_dome(0.5 * size_m(u[0]), 0.5 * size_m(u[1]), height_m(u[2]))
 
 
-_PRIMITIVES: Mapping[str, Callable[..., Mesh]] = MappingProxyType(
+_PRIMITIVES: Mapping[str, Callable[[np.random.Generator, _Length, _Length], Mesh]] = MappingProxyType(
     {"box": _box_primitive, "prism": _prism_primitive, "ramp": _ramp_primitive, "bump": _bump_primitive}
 )
 _PRIMITIVE_SIZE_M = (0.010, 0.060)
@@ -743,6 +739,8 @@ def _rest_on_stable_face(mesh: trimesh.Trimesh, path: Path) -> np.ndarray:
     """The vertices turned onto the mesh's most probable stable pose (file units)."""
     try:
         centre_of_mass = mesh.center_mass if mesh.is_volume else mesh.convex_hull.center_mass
+        if not np.all(np.isfinite(centre_of_mass)):  # trimesh would loop forever on a nan centre
+            raise ValueError("the centre of mass is not finite")
         transforms, probabilities = mesh.compute_stable_poses(center_mass=centre_of_mass)
     except Exception as exc:  # degenerate hulls make qhull and trimesh raise various types
         warnings.warn(f"{path}: no stable pose ({exc}); keeping the file's orientation", RuntimeWarning, stacklevel=3)
@@ -777,14 +775,16 @@ def _make_from_file(
             units = "metres" if scale is None else f"metres after scaling by {scale:g}"
             raise ValueError(
                 f"mesh file {path} with fit=False (coordinates taken as {units}) "
-                f"spans {_describe_bounds(vertices)}, which does not rest on the table (min z = 0) inside the "
-                f"workspace {_describe_workspace(workspace)}; use fit=True to place and scale it automatically"
+                f"spans {_describe_bounds(vertices)}; it must lie inside the workspace "
+                f"{_describe_workspace(workspace)} and rest on the table (min z = 0); "
+                "use fit=True to place and scale it automatically"
             )
         return ObjectMesh(str(path), vertices, faces)
+    spread = np.linalg.svd(mesh.vertices - mesh.vertices.mean(axis=0), compute_uv=False)
+    if spread[-1] <= 1e-6 * spread[0]:
+        raise ValueError(f"mesh file {path} is flat (all its vertices lie in one plane): it has no volume to rest")
     vertices = _align_footprint(_rest_on_stable_face(mesh, path))
     extents = np.ptp(vertices, axis=0)
-    if np.any(extents <= 0.0):
-        raise ValueError(f"mesh file {path} is flat (extents {extents} in file units once resting on the table)")
     fit_scale = scale
     if scale is None:
         max_height = min(FIT_MAX_HEIGHT_M, FIT_HEIGHT_FRACTION * workspace.height_m)
