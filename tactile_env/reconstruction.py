@@ -277,13 +277,16 @@ class _TriangulationGeometry:
         self.centres = _circumcentres(points[simplices[:, 0]], points[simplices[:, 1]], points[simplices[:, 2]])
         self.radii = np.linalg.norm(points[simplices[:, 0]] - self.centres, axis=1)
         self._centre_power = (self.centres**2).sum(axis=1) - self.radii**2
+        self._site_tree: cKDTree | None = None
 
     def cavity_pairs(self, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """All (query index, triangle index) with the query inside the triangle's circumcircle."""
         n_queries, n_triangles = len(query_xy), len(self.simplices)
         if n_queries * n_triangles <= 4_000_000:
-            # |q - c|^2 < r^2 expanded, so the test is one matrix product.
-            power = (query_xy**2).sum(axis=1)[:, None] - 2.0 * (query_xy @ self.centres.T) + self._centre_power[None, :]
+            # |q - c|^2 < r^2 expanded; written out rather than as a matrix product, because a
+            # (m, 2) x (2, t) product gains nothing from BLAS threads and suffers from them.
+            cross_term = query_xy[:, :1] * self.centres[None, :, 0] + query_xy[:, 1:] * self.centres[None, :, 1]
+            power = (query_xy**2).sum(axis=1)[:, None] - 2.0 * cross_term + self._centre_power[None, :]
             query_index, triangle_index = np.nonzero(power < 0.0)
             return query_index, triangle_index
         hits = cKDTree(query_xy).query_ball_point(self.centres, self.radii, return_sorted=False)
@@ -295,7 +298,9 @@ class _TriangulationGeometry:
     def interpolate(self, z: np.ndarray, query_xy: np.ndarray, duplicate_tolerance_m: float) -> np.ndarray:
         """Exact Sibson values at queries strictly inside the hull, shape (len(query_xy),)."""
         values = np.empty(len(query_xy))
-        distance, nearest = cKDTree(self.points).query(query_xy)
+        if self._site_tree is None:
+            self._site_tree = cKDTree(self.points)
+        distance, nearest = self._site_tree.query(query_xy)
         on_site = distance <= duplicate_tolerance_m
         values[on_site] = z[nearest[on_site]]
         off_site = np.flatnonzero(~on_site)
@@ -317,21 +322,20 @@ class _TriangulationGeometry:
         q = queries[query_index]
         vertices = self.simplices[triangle_index]
         neighbours = self.neighbours[triangle_index]
+        corners = self.points[vertices]  # (pairs, 3, 2)
+        # X on each edge k (opposite vertex k); symmetric in the edge's end points, so once per edge.
+        edge_points = np.empty_like(corners)
+        for k in range(3):
+            a, w = corners[:, (k + 1) % 3], corners[:, (k + 2) % 3]
+            edge_points[:, k] = _edge_point(q, a, w, ~in_cavity(neighbours[:, k]))
+        stolen_area = np.empty((len(q), 3))
         centre = self.centres[triangle_index]
-        numerator = np.zeros(len(queries))
-        denominator = np.zeros(len(queries))
         for i in range(3):
-            a_index = vertices[:, i]
-            a = self.points[a_index]
-            b = self.points[vertices[:, (i + 1) % 3]]
-            c = self.points[vertices[:, (i + 2) % 3]]
-            # Edge (a, b) lies opposite vertex i + 2, edge (a, c) opposite vertex i + 1.
-            x_ab = _edge_point(q, a, b, ~in_cavity(neighbours[:, (i + 2) % 3]))
-            x_ac = _edge_point(q, a, c, ~in_cavity(neighbours[:, (i + 1) % 3]))
-            midpoint_qa = 0.5 * (q + a)
-            stolen_area = 0.5 * _cross(centre - midpoint_qa, x_ac - x_ab)
-            numerator += np.bincount(query_index, weights=stolen_area * z[a_index], minlength=len(queries))
-            denominator += np.bincount(query_index, weights=stolen_area, minlength=len(queries))
+            # At vertex i, edge (i, i+1) lies opposite vertex i + 2 and edge (i, i+2) opposite i + 1.
+            midpoint_qa = 0.5 * (q + corners[:, i])
+            stolen_area[:, i] = 0.5 * _cross(centre - midpoint_qa, edge_points[:, (i + 1) % 3] - edge_points[:, (i + 2) % 3])
+        numerator = np.bincount(query_index, weights=(stolen_area * z[vertices]).sum(axis=1), minlength=len(queries))
+        denominator = np.bincount(query_index, weights=stolen_area.sum(axis=1), minlength=len(queries))
         values[off_site] = numerator / denominator
         return values
 
