@@ -82,7 +82,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=5)
     args = parser.parse_args()
     constructions, resets, first_ms = construction_and_reset(args.object, 10)
-    print(f"object {args.object}: first construction + reset (ground truth from the disk cache or computed) {first_ms:.0f} ms")
+    print(f"object {args.object}: first construction + reset (ground truth from disk or computed) {first_ms:.0f} ms")
     print(f"env construction: median {np.median(constructions):.1f} ms")
     print(f"reset (ground truth cached): median {np.median(resets):.1f} ms")
     times = step_breakdown(args.object, args.episodes)

@@ -1,1 +1,1 @@
-"""The benchmark of exploration agents on TactileExplore-v0: runner, summary, plots and the ``tactile-explore`` command."""
+"""Benchmarking exploration agents on TactileExplore-v0: runner, summary, plots, the ``tactile-explore`` command."""

@@ -22,7 +22,9 @@ def parse_objects(spec: str) -> list[str]:
             continue
         objects.extend(OBJECT_NAMES if item == "all" else [item])
     if not objects:
-        raise SystemExit(f"--objects must name at least one object (a built-in name, 'all', a mesh path or random:SEED), got {spec!r}")
+        raise SystemExit(
+            f"--objects must name an object (a built-in name, 'all', a mesh path or random:SEED), got {spec!r}"
+        )
     if "random" in objects or "random-test" in objects:
         raise SystemExit("a benchmark needs fixed objects: use random:SEED or random-test:SEED, not the whole family")
     return objects
@@ -86,7 +88,9 @@ def benchmark(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     try:
-        counts = run_benchmark(specs, out, jobs=args.jobs, backend=args.backend, address=args.address, progress=progress)
+        counts = run_benchmark(
+            specs, out, jobs=args.jobs, backend=args.backend, address=args.address, progress=progress
+        )
     except KeyboardInterrupt:
         bar.close()
         merge_results(specs, out)
@@ -149,7 +153,9 @@ def run(args: argparse.Namespace) -> int:
 def demo(args: argparse.Namespace) -> int:
     """A short version of the paper benchmark on two built-in objects."""
     print("demo: a short paper benchmark (2 objects x random, gpr, gpc x 3 runs x 100 contacts)")
-    print("the full protocol: tactile-explore benchmark --objects all --agents random,gpr,gpc --runs 10 --contacts 150\n")
+    print(
+        "the full protocol: tactile-explore benchmark --objects all --agents random,gpr,gpc --runs 10 --contacts 150\n"
+    )
     namespace = argparse.Namespace(
         objects="arch,block", agents=DEFAULT_AGENTS, runs=3, contacts=100, jobs=2, out=args.out, seed=0,
         backend="joblib", address=None, target_rmse=3.0,
@@ -162,16 +168,28 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     bench = commands.add_parser("benchmark", help="run every (object, agent, run) and write results, summary and plots")
-    bench.add_argument("--objects", default=PAPER_OBJECTS, help="comma-separated: built-in names, 'all', mesh files, random:SEED")
-    bench.add_argument("--agents", default=DEFAULT_AGENTS, help="comma-separated: random, gpr, gpc, grid, oracle, learned:PATH, gpc:PRESET")
+    bench.add_argument(
+        "--objects", default=PAPER_OBJECTS, help="comma-separated: built-in names, 'all', mesh files, random:SEED"
+    )
+    bench.add_argument(
+        "--agents",
+        default=DEFAULT_AGENTS,
+        help="comma-separated: random, gpr, gpc, grid, oracle, learned:PATH, gpc:PRESET",
+    )
     bench.add_argument("--runs", type=_positive, default=10)
     bench.add_argument("--contacts", type=_positive, default=150)
     bench.add_argument("--jobs", type=_positive, default=2)
-    bench.add_argument("--seed", type=int, default=0, help="base seed; run k of an object has the same seed for every agent")
+    bench.add_argument(
+        "--seed", type=int, default=0, help="base seed; run k of an object has the same seed for every agent"
+    )
     bench.add_argument("--out", default="results")
     bench.add_argument("--backend", choices=("joblib", "ray"), default="joblib")
-    bench.add_argument("--address", default=None, help="Ray cluster address for --backend ray (default: start a local Ray)")
-    bench.add_argument("--target-rmse", type=float, default=3.0, help="RMSE [mm] for the contacts/robot-time-to-target columns")
+    bench.add_argument(
+        "--address", default=None, help="Ray cluster address for --backend ray (default: start a local Ray)"
+    )
+    bench.add_argument(
+        "--target-rmse", type=float, default=3.0, help="RMSE [mm] for the contacts/robot-time-to-target columns"
+    )
     bench.set_defaults(handler=benchmark)
 
     one = commands.add_parser("run", help="run one episode and show it")

@@ -49,7 +49,7 @@ def plot_rmse_curves(curves: Curves, path: Path) -> Path:
 
 def plot_contact_locations(curves: Curves, height_maps_m: dict[str, np.ndarray], extent_m: tuple[float, float],
                            path: Path, run: int = 0) -> Path:  # fmt: skip
-    """Fig. 8: the contacts of one run over each object's benchmark height map; one row per object, one column per agent."""
+    """Fig. 8: one run's contacts over each object's benchmark height map; a row per object, a column per agent."""
     plt = _pyplot()
     rows, columns = len(curves.objects), len(curves.agents)
     figure, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 2.6 * rows), squeeze=False)

@@ -124,11 +124,13 @@ def _guarded(spec: RunSpec) -> Outcome:
     started = time.perf_counter()
     try:
         return Outcome(spec, run_episode(spec), None, time.perf_counter() - started)
-    except Exception:  # noqa: BLE001 - one failing run must not take the others down
+    except Exception:
         return Outcome(spec, None, traceback.format_exc(), time.perf_counter() - started)
 
 
-def execute(specs: Sequence[RunSpec], jobs: int, backend: str = "joblib", address: str | None = None) -> Iterator[Outcome]:
+def execute(
+    specs: Sequence[RunSpec], jobs: int, backend: str = "joblib", address: str | None = None
+) -> Iterator[Outcome]:
     """Run the specs and yield their outcomes as they finish (in any order)."""
     if backend == "ray":
         yield from _execute_ray(specs, address)
@@ -160,8 +162,14 @@ def _execute_ray(specs: Sequence[RunSpec], address: str | None) -> Iterator[Outc
             ray.shutdown()
 
 
-def run_benchmark(specs: Sequence[RunSpec], out: Path, jobs: int = 1, backend: str = "joblib",
-                  address: str | None = None, progress: Callable[[Outcome], None] | None = None) -> dict[str, int]:  # fmt: skip
+def run_benchmark(
+    specs: Sequence[RunSpec],
+    out: Path,
+    jobs: int = 1,
+    backend: str = "joblib",
+    address: str | None = None,
+    progress: Callable[[Outcome], None] | None = None,
+) -> dict[str, int]:
     """Run the specs not yet done in ``out``; returns counts of done, skipped and failed runs."""
     run_dir = out / "runs"
     run_dir.mkdir(parents=True, exist_ok=True)

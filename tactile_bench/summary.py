@@ -74,14 +74,16 @@ def _first_reaching(curve: np.ndarray, target_mm: float) -> int | None:
 
 
 def summarise(curves: Curves, target_rmse_mm: float) -> dict:
-    """Per object and agent (and averaged over objects): RMSE at the checkpoints, AUC, on-object share, cost to target."""
+    """Per object and agent, and over objects: RMSE at the checkpoints, AUC, share on the object, cost to target."""
     summary: dict = {"target_rmse_mm": target_rmse_mm, "objects": {}}
     for obj in [*curves.objects, AVERAGE]:
         entry = {}
         for agent in curves.agents:
             if obj == AVERAGE:
                 rmse = average_curves(curves, agent)
-                on = np.concatenate([curves.on_object[(o, agent)] for o in curves.objects]) if rmse is not None else None
+                on = (
+                    np.concatenate([curves.on_object[(o, agent)] for o in curves.objects]) if rmse is not None else None
+                )
                 times = None
             else:
                 rmse = curves.rmse_mm.get((obj, agent))
@@ -90,7 +92,7 @@ def summarise(curves: Curves, target_rmse_mm: float) -> dict:
             if rmse is None:
                 continue
             contacts = rmse.shape[1] - 1
-            stats = {"runs": int(len(rmse)), "start_rmse_mm": float(rmse[:, 0].mean())}
+            stats = {"runs": len(rmse), "start_rmse_mm": float(rmse[:, 0].mean())}
             for n in CHECKPOINTS:
                 if n <= contacts:
                     stats[f"rmse_at_{n}_mean"] = float(rmse[:, n].mean())
@@ -133,7 +135,9 @@ def markdown_table(summary: dict) -> str:
             cells.append(f"{stats['auc_mean']:.0f}")
             cells.append(f"{100 * stats['on_object_fraction']:.0f} %")
             to_target = stats["contacts_to_target_mean"]
-            cells.append(f"{to_target:.0f} ({stats['runs_reaching_target']}/{stats['runs']})" if to_target else "not reached")
+            cells.append(
+                f"{to_target:.0f} ({stats['runs_reaching_target']}/{stats['runs']})" if to_target else "not reached"
+            )
             total_time = stats.get("robot_time_total_s_mean")
             cells.append(f"{total_time:.0f}" if total_time is not None else "")
             lines.append("| " + " | ".join(cells) + " |")

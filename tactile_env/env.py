@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from tactile_env.finger import Finger, FingerConfig, TapResult, TAXEL_MAX
+from tactile_env.finger import TAXEL_MAX, Finger, FingerConfig, TapResult
 from tactile_env.ground_truth import GroundTruth, ground_truth
 from tactile_env.objects import ObjectMesh, make_object
 from tactile_env.observation import encode_contacts, observation_space
@@ -79,11 +79,11 @@ class TactileExploreEnv(gym.Env):
     - v0: initial version.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
-        object: str = "arch",  # noqa: A002 - the public keyword the users asked for
+        object: str = "arch",
         max_contacts: int = 150,
         render_mode: str | None = None,
         *,
@@ -102,7 +102,11 @@ class TactileExploreEnv(gym.Env):
             raise ValueError(f"max_contacts must be a positive integer, got {max_contacts!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        for name, value in (("contact_noise_m", contact_noise_m), ("taxel_noise", taxel_noise), ("pose_offset_m", pose_offset_m)):
+        for name, value in (
+            ("contact_noise_m", contact_noise_m),
+            ("taxel_noise", taxel_noise),
+            ("pose_offset_m", pose_offset_m),
+        ):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if not isinstance(ground_truth_spacing_m, (int, float)) or not 0.0005 <= ground_truth_spacing_m <= 0.02:
@@ -275,12 +279,16 @@ class TactileExploreEnv(gym.Env):
 
     def _set_object_spec(self, spec: str) -> None:
         if not isinstance(spec, str) or not spec.strip():
-            raise ValueError(f"object must be a non-empty string (a built-in name, a mesh path or a random spec), got {spec!r}")
+            raise ValueError(
+                f"object must be a non-empty string (a built-in name, a mesh path or a random spec), got {spec!r}"
+            )
         spec = spec.strip()
         is_family = spec in RANDOM_SPECS
         if is_family and (self.mesh_scale is not None or not self.fit_mesh):
             raise ValueError("fit_mesh and mesh_scale apply to mesh files only, not to procedural objects")
-        self._base_mesh = None if is_family else make_object(spec, self.workspace, fit=self.fit_mesh, scale=self.mesh_scale)
+        self._base_mesh = (
+            None if is_family else make_object(spec, self.workspace, fit=self.fit_mesh, scale=self.mesh_scale)
+        )
         self.object_spec = spec
 
     def _episode_mesh(self) -> ObjectMesh:
@@ -333,4 +341,6 @@ def _posed(mesh: ObjectMesh, yaw_rad: float, offset_xy_m: np.ndarray, workspace:
     low, high = xy.min(axis=0), xy.max(axis=0)
     shift = np.clip(offset_xy_m, workspace.low_xy_m - low, workspace.high_xy_m - high)
     vertices = np.column_stack([xy + shift, mesh.vertices_m[:, 2]])
-    return ObjectMesh(name=f"{mesh.name}@yaw={yaw_rad:.4f},dx={shift[0]:.4f},dy={shift[1]:.4f}", vertices_m=vertices, faces=mesh.faces)
+    return ObjectMesh(
+        name=f"{mesh.name}@yaw={yaw_rad:.4f},dx={shift[0]:.4f},dy={shift[1]:.4f}", vertices_m=vertices, faces=mesh.faces
+    )

@@ -79,7 +79,9 @@ class FingerConfig:
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise ValueError(f"FingerConfig.{name} must be a positive finite number, got {value!r}")
         if len(self.taxel_u_m) * len(self.taxel_v_m) != N_TAXELS:
-            raise ValueError(f"the taxel lattice must hold {N_TAXELS} taxels, got {len(self.taxel_u_m)} x {len(self.taxel_v_m)}")
+            raise ValueError(
+                f"the taxel lattice must hold {N_TAXELS} taxels, got {len(self.taxel_u_m)} x {len(self.taxel_v_m)}"
+            )
 
     @property
     def semi_axes_m(self) -> tuple[float, float]:
@@ -196,13 +198,15 @@ class Finger:
         a, b = self.config.semi_axes_m
         cell = self.ENVELOPE_CELL_M
         margin_cells = int(np.ceil(max(a, b) / cell)) + 2
-        nx = int(round(self.workspace.size_x_m / cell)) + 1 + 2 * margin_cells
-        ny = int(round(self.workspace.size_y_m / cell)) + 1 + 2 * margin_cells
+        nx = round(self.workspace.size_x_m / cell) + 1 + 2 * margin_cells
+        ny = round(self.workspace.size_y_m / cell) + 1 + 2 * margin_cells
         self._origin_m = -margin_cells * cell
         xs = self._origin_m + cell * np.arange(nx)
         ys = self._origin_m + cell * np.arange(ny)
         grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
-        heights = self.simulation.surface_heights(np.column_stack([grid_x.ravel(), grid_y.ravel()]), 2.0 * self.workspace.height_m)
+        heights = self.simulation.surface_heights(
+            np.column_stack([grid_x.ravel(), grid_y.ravel()]), 2.0 * self.workspace.height_m
+        )
         heights = heights.reshape(nx, ny)
         # A cell's upper bound: the highest of it and its neighbours, so walls between rays are not missed.
         padded = np.pad(heights, 1, mode="edge")
@@ -327,7 +331,9 @@ class Finger:
             points, taxels, force_n = self._reading(xy, touch_height_m, press_m)
         return press_m, points, taxels, force_n
 
-    def _reading(self, xy: np.ndarray, touch_height_m: float, press_m: float) -> tuple[list[ContactPoint], np.ndarray, float]:
+    def _reading(
+        self, xy: np.ndarray, touch_height_m: float, press_m: float
+    ) -> tuple[list[ContactPoint], np.ndarray, float]:
         """Contact points, taxel values and force estimate with the pad pressed ``press_m`` past first touch."""
         config = self.config
         finger_origin = np.array([xy[0], xy[1], touch_height_m - press_m])

@@ -74,7 +74,9 @@ def cache_key(object_key: str, finger: Finger, spacing_m: float) -> str:
     return hashlib.sha1(json.dumps(description, sort_keys=True).encode()).hexdigest()
 
 
-def ground_truth(finger: Finger, object_key: str, spacing_m: float = 0.0025, cache_dir: Path | None = None) -> GroundTruth:
+def ground_truth(
+    finger: Finger, object_key: str, spacing_m: float = 0.0025, cache_dir: Path | None = None
+) -> GroundTruth:
     """The benchmark surface of the object now in the finger's scene; from the cache when it is there.
 
     Args:
@@ -132,7 +134,12 @@ def _store(path: Path, truth: GroundTruth) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         temporary = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(temporary, grid_contacts_m=truth.grid_contacts_m, grid_on_object=truth.grid_on_object, surface_m=truth.surface_m)
+        np.savez(
+            temporary,
+            grid_contacts_m=truth.grid_contacts_m,
+            grid_on_object=truth.grid_on_object,
+            surface_m=truth.surface_m,
+        )
         os.replace(temporary, path)  # atomic, so parallel workers never read half a file
     except OSError as error:
         # A read-only home still works, only without the disk cache.

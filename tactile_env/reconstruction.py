@@ -100,7 +100,9 @@ def rmse_mm(surface_z_m: np.ndarray, reference_z_m: np.ndarray) -> float:
     return float(np.sqrt(np.mean(difference_m**2)) * 1000.0)
 
 
-def padding_points(low_xy_m: np.ndarray, high_xy_m: np.ndarray, margin_m: float = 0.005, per_side: int = 4) -> np.ndarray:
+def padding_points(
+    low_xy_m: np.ndarray, high_xy_m: np.ndarray, margin_m: float = 0.005, per_side: int = 4
+) -> np.ndarray:
     """Sites at table height on a rectangle ``margin_m`` outside the workspace, shape (4 * per_side, 2) [m].
 
     The object lies inside the workspace, so the table height is a sound prior at its border;
@@ -116,7 +118,9 @@ def padding_points(low_xy_m: np.ndarray, high_xy_m: np.ndarray, margin_m: float 
     return np.vstack([bottom, right, top, left])
 
 
-def merge_duplicates(xy: np.ndarray, z: np.ndarray, tolerance_m: float = DUPLICATE_TOLERANCE_M) -> tuple[np.ndarray, np.ndarray]:
+def merge_duplicates(
+    xy: np.ndarray, z: np.ndarray, tolerance_m: float = DUPLICATE_TOLERANCE_M
+) -> tuple[np.ndarray, np.ndarray]:
     """Merge sites closer than ``tolerance_m``, averaging their z; order of first occurrence is kept."""
     if len(xy) < 2:
         return xy, z
@@ -175,7 +179,9 @@ class IncrementalNaturalNeighbour:
         self._query_tree = cKDTree(self.query_xy)
         self._triangulate()
         _, boundary_distance = _hull_boundary_interpolation(self._triangulation, self._base_z, self.query_xy)
-        if np.any(self._triangulation.find_simplex(self.query_xy) < 0) or np.any(boundary_distance <= DUPLICATE_TOLERANCE_M):
+        if np.any(self._triangulation.find_simplex(self.query_xy) < 0) or np.any(
+            boundary_distance <= DUPLICATE_TOLERANCE_M
+        ):
             raise ValueError("every query point must lie strictly inside the convex hull of base_xy")
         self._values = np.zeros(len(self.query_xy))
         self._recompute(np.arange(len(self.query_xy)))
@@ -228,7 +234,14 @@ class IncrementalNaturalNeighbour:
 
     def values_with(self, xy: np.ndarray, z: float) -> np.ndarray:
         """The surface (m,) that :meth:`add` of (xy, z) would give, leaving this surface unchanged."""
-        saved = (self._xy, self._z_sum.copy(), self._count.copy(), self._triangulation, self._geometry, self._triangle_keys)
+        saved = (
+            self._xy,
+            self._z_sum.copy(),
+            self._count.copy(),
+            self._triangulation,
+            self._geometry,
+            self._triangle_keys,
+        )
         saved_values = self._values.copy()
         try:
             self.add(xy, z)
@@ -291,7 +304,9 @@ class _TriangulationGeometry:
             return query_index, triangle_index
         hits = cKDTree(query_xy).query_ball_point(self.centres, self.radii, return_sorted=False)
         lengths = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-        query_index = np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]) if lengths.sum() else np.zeros(0, int)
+        query_index = (
+            np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]) if lengths.sum() else np.zeros(0, int)
+        )
         triangle_index = np.repeat(np.arange(n_triangles), lengths)
         return query_index, triangle_index
 
@@ -333,7 +348,9 @@ class _TriangulationGeometry:
         for i in range(3):
             # At vertex i, edge (i, i+1) lies opposite vertex i + 2 and edge (i, i+2) opposite i + 1.
             midpoint_qa = 0.5 * (q + corners[:, i])
-            stolen_area[:, i] = 0.5 * _cross(centre - midpoint_qa, edge_points[:, (i + 1) % 3] - edge_points[:, (i + 2) % 3])
+            stolen_area[:, i] = 0.5 * _cross(
+                centre - midpoint_qa, edge_points[:, (i + 1) % 3] - edge_points[:, (i + 2) % 3]
+            )
         numerator = np.bincount(query_index, weights=(stolen_area * z[vertices]).sum(axis=1), minlength=len(queries))
         denominator = np.bincount(query_index, weights=stolen_area.sum(axis=1), minlength=len(queries))
         values[off_site] = numerator / denominator
@@ -363,7 +380,9 @@ def _circumcentres(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     return a + np.column_stack([offset_x, offset_y])
 
 
-def _hull_boundary_interpolation(triangulation: Delaunay, z: np.ndarray, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _hull_boundary_interpolation(
+    triangulation: Delaunay, z: np.ndarray, query_xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Linear interpolation at the nearest point of the hull boundary, and the distance to it, each (m,)."""
     edges = triangulation.convex_hull  # (k, 2) site indices
     start, end = triangulation.points[edges[:, 0]], triangulation.points[edges[:, 1]]

@@ -43,7 +43,9 @@ class Simulation:
         table_centre_xy_m: (x, y) of the table centre [m].
     """
 
-    def __init__(self, *, gui: bool = False, table_half_extent_m: float = 0.15, table_centre_xy_m=(0.065, 0.05)) -> None:
+    def __init__(
+        self, *, gui: bool = False, table_half_extent_m: float = 0.15, table_centre_xy_m=(0.065, 0.05)
+    ) -> None:
         mode = pybullet.GUI if gui else pybullet.DIRECT
         self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
         self._client.setGravity(0.0, 0.0, -9.81)
@@ -110,7 +112,9 @@ class Simulation:
 
     def place_finger(self, position_m: np.ndarray) -> None:
         """Put the fingertip frame's origin at ``position_m`` (3,) [m], upright."""
-        self._connected().resetBasePositionAndOrientation(self._bodies["finger"], list(map(float, position_m)), [0, 0, 0, 1])
+        self._connected().resetBasePositionAndOrientation(
+            self._bodies["finger"], list(map(float, position_m)), [0, 0, 0, 1]
+        )
 
     def closest_points(self, max_distance_m: float) -> list[ContactPoint]:
         """Closest-point pairs between the fingertip and the object and table within ``max_distance_m``."""
@@ -181,7 +185,9 @@ class Simulation:
             client.removeBody(marker)
         self._markers.clear()
 
-    def render(self, width_px: int, height_px: int, target_m, distance_m: float, yaw_deg: float, pitch_deg: float) -> np.ndarray:
+    def render(
+        self, width_px: int, height_px: int, target_m, distance_m: float, yaw_deg: float, pitch_deg: float
+    ) -> np.ndarray:
         """An RGB image (height_px, width_px, 3) uint8 of the scene from TinyRenderer (works headless)."""
         client = self._connected()
         view = client.computeViewMatrixFromYawPitchRoll(list(target_m), distance_m, yaw_deg, pitch_deg, 0.0, 2)

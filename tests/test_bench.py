@@ -18,7 +18,7 @@ def _rows(path):
 def test_results_csv_schema_and_shared_seeds(tmp_path):
     specs = plan(["arch"], ["random", "grid"], runs=2, contacts=5, base_seed=0)
     assert {s.seed for s in specs if s.run == 0} == {specs[0].seed}  # every agent meets the same episode
-    assert specs[0].seed != [s for s in specs if s.run == 1][0].seed
+    assert specs[0].seed != next(s for s in specs if s.run == 1).seed
     counts = run_benchmark(specs, tmp_path, jobs=1)
     assert counts == {"skipped": 0, "done": 4, "failed": 0}
     with (tmp_path / "results.csv").open(newline="") as handle:

@@ -170,7 +170,7 @@ def test_contacts_on_a_slope_lie_on_the_plane(tmp_path):
     # A wedge in millimetres, placed as given (fit_mesh=False): its top face is z = 30 (1 - (x - 30) / 60).
     base = np.array([[0, 0, 0], [60, 0, 0], [0, 40, 0], [60, 40, 0], [0, 0, 30], [0, 40, 30]], dtype=float)
     wedge = trimesh.Trimesh(
-        vertices=base + [30.0, 30.0, 0.0],
+        vertices=base + np.array([30.0, 30.0, 0.0]),
         faces=[[0, 2, 1], [1, 2, 3], [0, 1, 4], [2, 5, 3], [0, 4, 5], [0, 5, 2], [1, 3, 5], [1, 5, 4]],
     )
     path = tmp_path / "wedge.stl"
@@ -190,7 +190,7 @@ def test_contacts_on_a_slope_lie_on_the_plane(tmp_path):
 @pytest.mark.parametrize("name", OBJECT_NAMES)
 def test_every_builtin_object_gives_an_episode(name):
     env = gym.make("TactileExplore-v0", object=name, max_contacts=10)
-    observation, info = env.reset(seed=0)
+    _, info = env.reset(seed=0)
     assert info["rmse"] > 3.0
     rewards = [env.step(env.action_space.sample())[1] for _ in range(10)]
     assert env.unwrapped.rmse < info["rmse"]
@@ -216,11 +216,11 @@ def test_procedural_objects_change_on_reset_and_reset_can_switch_objects():
 def test_bad_arguments_fail_at_construction_with_clear_messages(tmp_path):
     with pytest.raises(ValueError, match="arch"):
         TactileExploreEnv(object="teapot")
-    with pytest.raises(FileNotFoundError, match="missing.obj"):
+    with pytest.raises(FileNotFoundError, match=r"missing\.obj"):
         TactileExploreEnv(object=str(tmp_path / "missing.obj"))
     broken = tmp_path / "broken.stl"
     broken.write_text("this is not a mesh")
-    with pytest.raises(ValueError, match="broken.stl"):
+    with pytest.raises(ValueError, match=r"broken\.stl"):
         TactileExploreEnv(object=str(broken))
     for bad in (0, -3, 2.5):
         with pytest.raises(ValueError, match="max_contacts"):

@@ -107,7 +107,8 @@ def test_incremental_surface_equals_full_recomputation():
         surface.add(sites[k], heights[k])
         if k in (0, 2, 10, 39):
             full = natural_neighbour(
-                np.vstack([padding, sites[: k + 1]]), np.concatenate([np.zeros(len(padding)), heights[: k + 1]]),
+                np.vstack([padding, sites[: k + 1]]),
+                np.concatenate([np.zeros(len(padding)), heights[: k + 1]]),
                 workspace.query_xy_m,
             )
             np.testing.assert_allclose(surface.values, full, atol=1e-12)

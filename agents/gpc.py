@@ -1,0 +1,278 @@
+"""Active exploration by GP classification of height bands: the paper's Algorithm 1 (section III-C).
+
+The paper leaves some points open; they are read here as follows.
+
+* "For the first twenty samples the number of classes is restricted to two" (III-C.1): the model
+  built on n <= 20 contacts has two classes, on 21..30 four, on 31..40 six, ... (the samples are
+  the data labelled, and "the first twenty" include the twentieth).
+* "At each location, we sum the probability of all classes" (III-C.3): summed class probabilities
+  are 1 everywhere and could not guide an argmin, so P_c is read as the classifier's confidence,
+  lowest on class boundaries: by default the margin between the largest and the second-largest
+  class score of eq. (4) (zero exactly where eq. (4) changes its decision, as in margin sampling
+  for active learning), over its maximum on the grid. With two classes the codes give f_1 = -f_0, so the sum over the
+  classes of the scores clipped at 0 is |f_0|, half the margin: the literal sum gives the same map.
+* P_r, the exploration map, is a confidence too, 1 - v / max v with v the variance eq. (2) of a
+  GP regression of z, so that the argmin of Algorithm 1, line 5 prefers class boundaries and,
+  through P_r, unexplored places. Far from every contact the class scores fade to 0 as well, so
+  unexplored places are low in both maps: that is where the paper's exploration term acts.
+* "The best validation error" (III-B.3) of the classifier is by default the squared loss on the
+  class codes, the misclassification rate breaking ties (``class_loss="error"`` swaps them).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+
+from agents.base import EnvLike, check_integer
+from agents.gp import (
+    DEFAULT_MODEL_SELECTION,
+    GPFit,
+    HoldoutCV,
+    ValidationLoss,
+    code_squared_loss,
+    misclassification_loss,
+    signal_variance_m2,
+    squared_loss,
+)
+from agents.gpr import GPAgentBase
+from tactile_env.workspace import Workspace
+
+
+def class_band_count(
+    n_contacts: int,
+    *,
+    n_classes_initial: int = 2,
+    initial_contacts: int = 20,
+    n_classes_step: int = 2,
+    step_every_contacts: int = 10,
+) -> int:
+    """Number of classes for a model built on ``n_contacts`` contacts (section III-C.1).
+
+    ``n_classes_initial`` while n_contacts <= ``initial_contacts``, then ``n_classes_step`` more
+    for every further ``step_every_contacts`` contacts begun: 2 for n <= 20, 4 for 21..30, 6 for 31..40.
+    """
+    if n_contacts <= initial_contacts:
+        return n_classes_initial
+    return n_classes_initial + n_classes_step * math.ceil((n_contacts - initial_contacts) / step_every_contacts)
+
+
+def scheduled_band_count(n_contacts: int, band_schedule: Sequence[tuple[int, int]]) -> int:
+    """Number of classes from a table of (fewer_than_contacts, n_classes) rows; the last row holds beyond its end.
+
+    The authors' released code grows the bands 1, 3, 6, 9, 12 "at 15, 30, 45, 60, 75 contacts",
+    read as ((15, 1), (30, 3), (45, 6), (60, 9), (75, 12)): 1 band for n < 15, 3 for 15..29,
+    6 for 30..44, 9 for 45..59, 12 from 60 on. This reading pairs each count with the contact
+    number up to which it holds, so that every n has a count without inventing one.
+    """
+    for fewer_than, n_classes in band_schedule:
+        if n_contacts < fewer_than:
+            return n_classes
+    return band_schedule[-1][1]
+
+
+def band_labels(z: np.ndarray, n_classes: int) -> np.ndarray:
+    """Band index of each height (section III-C.2); integer array of the shape of ``z``.
+
+    [min z, max z] is split into ``n_classes`` equal intervals, closed on the left; max z goes in
+    the top band. When all heights are equal there is one band, label 0.
+    """
+    z = np.asarray(z, dtype=float)
+    if z.size == 0:
+        return np.zeros(z.shape, dtype=int)
+    low, high = float(np.min(z)), float(np.max(z))
+    if n_classes == 1 or not high > low:
+        return np.zeros(z.shape, dtype=int)
+    return np.minimum(np.floor((z - low) / (high - low) * n_classes).astype(int), n_classes - 1)
+
+
+def _normalised(values: np.ndarray) -> np.ndarray:
+    peak = float(np.max(values))
+    return values / peak if peak > 0.0 else np.zeros_like(values)
+
+
+def margin_confidence(scores: np.ndarray) -> np.ndarray:
+    """Largest minus second-largest class score of eq. (4), over its grid maximum; (m,) in [0, 1]."""
+    top_two = np.partition(scores, scores.shape[1] - 2, axis=1)[:, -2:]
+    return _normalised(top_two[:, 1] - top_two[:, 0])
+
+
+def abs_score_confidence(scores: np.ndarray) -> np.ndarray:
+    """The authors' code: "1 - normalised |f| maximised over bands"; (m,) in [0, 1].
+
+    Read as: the uncertainty of band c is u_c = 1 - |f_c| / max_grid |f_c| (1 where the one-vs-rest
+    score f_c crosses zero, i.e. on that band's boundary); the least certain band gives
+    max_c u_c; the confidence is 1 - max_c u_c = min_c |f_c| / max_grid |f_c|.
+    """
+    magnitude = np.abs(scores)
+    peaks = np.max(magnitude, axis=0)
+    per_band = np.divide(magnitude, peaks, out=np.zeros_like(magnitude), where=peaks > 0.0)
+    return np.min(per_band, axis=1)
+
+
+#: P_c readings by name: class scores (m, n_classes >= 2) -> confidence (m,) in [0, 1], lowest on boundaries.
+CONFIDENCES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "margin": margin_confidence,
+    "abs_score": abs_score_confidence,
+}
+
+
+#: Hold-out criteria of the classifier by name (see :mod:`agents.gp`).
+CLASS_LOSSES: dict[str, ValidationLoss] = {
+    "squared": code_squared_loss,
+    "error": misclassification_loss,
+}
+
+
+class GPCAgent(GPAgentBase):
+    """The paper's Algorithm 1: sample on the boundaries of a GP classifier of height bands.
+
+    At each decision on n contacts (the first ``n_random_initial`` are uniform random):
+    1. n_classes from :func:`class_band_count` (or :func:`scheduled_band_count` with ``band_schedule``);
+    2. labels from :func:`band_labels`; bands without a contact are dropped;
+    3. P_c: each class coded as -1 with +1 at its index, learned by regularised least squares
+       eq. (1) with the RBF kernel eq. (3), (l, lambda) by hold-out CV (criterion ``class_loss``),
+       turned into a confidence by ``confidence`` (see the module docstring); with a single
+       class there is no boundary, P_c is 0 everywhere and the regression term decides;
+    4. P_r = 1 - v / max v, v the variance eq. (2) of a GP regression of z (as in
+       :class:`agents.gpr.GPRAgent`, same CV splits);
+    5. the waypoint is the query-grid argmin of (1 - alpha) P_c + alpha P_r; exact ties go to the
+       first grid point in x-major order.
+
+    Arguments:
+        alpha: weight of the exploration map P_r (Algorithm 1, line 0).
+        n_classes_initial, initial_contacts, n_classes_step, step_every_contacts: the class-band
+            schedule of :func:`class_band_count`.
+        band_schedule: a table of (fewer_than_contacts, n_classes) rows for
+            :func:`scheduled_band_count`; replaces the four parameters above when given.
+        confidence: the reading of P_c, a key of :data:`CONFIDENCES`.
+        class_loss: the classifier's hold-out criterion, a key of :data:`CLASS_LOSSES`: ``"squared"``
+            (squared loss on the class codes, misclassification rate as tie-break) or ``"error"``
+            (the reverse). The paper says only "best validation error"; P_c uses the scores' size,
+            which the misclassification rate cannot see (:func:`agents.gp.code_squared_loss`).
+        n_random_initial, model_selection, blas_threads: as in :class:`agents.gpr.GPAgentBase`;
+            classifier and regressor share the hold-out splits.
+
+    Presets: ``"paper"`` (the defaults) and ``"authors_code"`` (the authors' released MATLAB
+    code: alpha 0.025, bands ((15, 1), (30, 3), (45, 6), (60, 9), (75, 12)), ``"abs_score"``).
+
+    Attributes set by decisions:
+        classifier_: the fitted class-score model (:class:`agents.gp.GPFit`), ``None`` while one class.
+        classes_: the band indices present, one per column of the class scores.
+        gp_: the fitted GP regression of z [m].
+        last_maps_: ``"score"`` (the blend minimised), ``"confidence"`` (P_c), ``"exploration"`` (P_r),
+            ``"variance"`` [m^2] and ``"labels"`` (eq. (4), as band index; -1 while one class).
+    """
+
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "paper": {},
+        "authors_code": {
+            "alpha": 0.025,
+            "band_schedule": ((15, 1), (30, 3), (45, 6), (60, 9), (75, 12)),
+            "confidence": "abs_score",
+        },
+    }
+    score_map: ClassVar[str | None] = "score"
+
+    def __init__(
+        self,
+        workspace: Workspace | EnvLike,
+        *,
+        seed: int | None = None,
+        alpha: float = 0.3,
+        n_classes_initial: int = 2,
+        initial_contacts: int = 20,
+        n_classes_step: int = 2,
+        step_every_contacts: int = 10,
+        band_schedule: Sequence[tuple[int, int]] | None = None,
+        confidence: str = "margin",
+        class_loss: str = "squared",
+        n_random_initial: int = 2,
+        model_selection: HoldoutCV = DEFAULT_MODEL_SELECTION,
+        blas_threads: int | None = 1,
+    ) -> None:
+        super().__init__(
+            workspace,
+            seed=seed,
+            n_random_initial=n_random_initial,
+            model_selection=model_selection,
+            blas_threads=blas_threads,
+        )
+        if not 0.0 <= alpha <= 1.0:
+            raise ValueError(f"GPCAgent.alpha must lie in [0, 1], got {alpha!r}")
+        check_integer("GPCAgent.n_classes_initial", n_classes_initial, 1)
+        check_integer("GPCAgent.initial_contacts", initial_contacts, 0)
+        check_integer("GPCAgent.n_classes_step", n_classes_step, 0)
+        check_integer("GPCAgent.step_every_contacts", step_every_contacts, 1)
+        if band_schedule is not None:
+            rows = [tuple(row) for row in band_schedule]
+            ok = bool(rows) and all(len(r) == 2 and int(r[1]) == r[1] and r[1] >= 1 for r in rows)
+            if not ok or any(a[0] >= b[0] for a, b in itertools.pairwise(rows)):
+                raise ValueError(
+                    "GPCAgent.band_schedule must be a non-empty sequence of (fewer_than_contacts, n_classes) "
+                    f"pairs with increasing contact counts and n_classes >= 1, got {band_schedule!r}"
+                )
+        if confidence not in CONFIDENCES:
+            raise ValueError(f"GPCAgent.confidence must be one of {sorted(CONFIDENCES)}, got {confidence!r}")
+        if class_loss not in CLASS_LOSSES:
+            raise ValueError(f"GPCAgent.class_loss must be one of {sorted(CLASS_LOSSES)}, got {class_loss!r}")
+        self.alpha = alpha
+        self.n_classes_initial = n_classes_initial
+        self.initial_contacts = initial_contacts
+        self.n_classes_step = n_classes_step
+        self.step_every_contacts = step_every_contacts
+        self.band_schedule = band_schedule
+        self.confidence = confidence
+        self.class_loss = class_loss
+
+    def n_classes(self, n_contacts: int) -> int:
+        """Algorithm 1, line 1: the number of class bands for a model on ``n_contacts`` contacts."""
+        if self.band_schedule is not None:
+            return scheduled_band_count(n_contacts, self.band_schedule)
+        return class_band_count(
+            n_contacts,
+            n_classes_initial=self.n_classes_initial,
+            initial_contacts=self.initial_contacts,
+            n_classes_step=self.n_classes_step,
+            step_every_contacts=self.step_every_contacts,
+        )
+
+    def _model_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        n_contacts = len(contacts_m)
+        x_m, z_m = contacts_m[:, :2], contacts_m[:, 2:]
+        labels = band_labels(z_m[:, 0], self.n_classes(n_contacts))  # Algorithm 1, lines 1-2
+        self.classes_, class_index = np.unique(labels, return_inverse=True)
+        n, axes_m = self.workspace.query_grid_n, self.workspace.query_axes_m
+        if len(self.classes_) >= 2:
+            codes = np.where(class_index[:, None] == np.arange(len(self.classes_)), 1.0, -1.0)  # section III-B.2
+            (eigen_c, ratio_c), (eigen_r, ratio_r) = self.model_selection.select(
+                x_m, [codes, z_m], [CLASS_LOSSES[self.class_loss], squared_loss], rng
+            )
+            self.classifier_ = GPFit.fit(eigen_c, codes, ratio_c)
+            scores = self.classifier_.grid_mean(axes_m)  # eq. (1), (m, n_classes)
+            confidence = CONFIDENCES[self.confidence](scores)  # Algorithm 1, line 3
+            predicted = self.classes_[np.argmax(scores, axis=1)]  # eq. (4)
+        else:
+            [(eigen_r, ratio_r)] = self.model_selection.select(x_m, [z_m], [squared_loss], rng)
+            self.classifier_ = None
+            confidence = np.zeros(n * n)
+            predicted = np.full(n * n, -1)
+        self.gp_ = GPFit.fit(eigen_r, z_m, ratio_r, signal_variance_m2(z_m))
+        variance = self.gp_.grid_variance(axes_m)  # eq. (2)
+        exploration = 1.0 - _normalised(variance)  # Algorithm 1, line 4
+        score = (1.0 - self.alpha) * confidence + self.alpha * exploration  # Algorithm 1, line 5
+        self.last_maps_ = {
+            name: values.reshape(n, n)
+            for name, values in (
+                ("score", score),
+                ("confidence", confidence),
+                ("exploration", exploration),
+                ("variance", variance),
+                ("labels", predicted),
+            )
+        }
+        return self.workspace.query_xy_m[int(np.argmin(score))]
