@@ -175,6 +175,8 @@ def run_benchmark(
     run_dir.mkdir(parents=True, exist_ok=True)
     todo = [s for s in specs if not (run_dir / s.file_name).exists()]
     counts = {"skipped": len(specs) - len(todo), "done": 0, "failed": 0}
+    if backend == "joblib" and jobs > 1:
+        _prepare_ground_truths(todo)
     for outcome in execute(todo, jobs, backend, address):
         if outcome.rows is not None:
             _write_rows_atomically(run_dir / outcome.spec.file_name, outcome.rows)
@@ -186,6 +188,27 @@ def run_benchmark(
             progress(outcome)
     merge_results(specs, out)
     return counts
+
+
+def _prepare_ground_truths(specs: Sequence[RunSpec]) -> None:
+    """Scan each object once here, so parallel workers read its ground truth from the disk cache
+    instead of all scanning the same object at the same time. Errors are left to the runs."""
+    from tactile_env.env import TactileExploreEnv
+
+    seen = set()
+    for spec in specs:
+        key = (spec.object, tuple(sorted(spec.env_kwargs.items())))
+        if key in seen or spec.env_kwargs.get("random_pose"):
+            continue
+        seen.add(key)
+        try:
+            env = TactileExploreEnv(object=spec.object, max_contacts=1, **spec.env_kwargs)
+        except Exception:  # noqa: BLE001 - the run itself reports the error
+            continue
+        try:
+            env.reset(seed=spec.seed)
+        finally:
+            env.close()
 
 
 def merge_results(specs: Sequence[RunSpec], out: Path) -> Path:

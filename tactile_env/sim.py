@@ -9,11 +9,36 @@ never talks to pybullet itself, as panda-gym's ``PyBullet`` wrapper does.
 
 from __future__ import annotations
 
+import ctypes
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
+
+_LIBC = ctypes.CDLL(None)
+
+
+@contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence C-level stdout: pybullet prints a banner on import and on every connection."""
+    sys.stdout.flush()
+    saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        _LIBC.fflush(None)  # C's stdout buffer still holds the banner: flush it into /dev/null
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+with _quiet_stdout():
+    import pybullet
+    from pybullet_utils import bullet_client
 
 RAY_BATCH_SIZE = 16_000  # pybullet returns at most 16383 hits per rayTestBatch call
 TABLE_NAME = "table"
@@ -47,7 +72,8 @@ class Simulation:
         self, *, gui: bool = False, table_half_extent_m: float = 0.15, table_centre_xy_m=(0.065, 0.05)
     ) -> None:
         mode = pybullet.GUI if gui else pybullet.DIRECT
-        self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
+        with _quiet_stdout():
+            self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
         self._client.setGravity(0.0, 0.0, -9.81)
         self._bodies: dict[str, int] = {}
         self._markers: list[int] = []
