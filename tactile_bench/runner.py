@@ -203,7 +203,7 @@ def _prepare_ground_truths(specs: Sequence[RunSpec]) -> None:
         seen.add(key)
         try:
             env = TactileExploreEnv(object=spec.object, max_contacts=1, **spec.env_kwargs)
-        except Exception:  # noqa: BLE001 - the run itself reports the error
+        except Exception:  # the run itself reports the error
             continue
         try:
             env.reset(seed=spec.seed)
