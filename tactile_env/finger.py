@@ -45,7 +45,7 @@ from tactile_env.workspace import Workspace
 TAXEL_MAX = 250.0
 N_TAXELS = 12
 _SURFACE_CACHE: dict[tuple, tuple[float, np.ndarray]] = {}
-_SURFACE_CACHE_LIMIT = 16
+_SURFACE_CACHE_LIMIT = 64  # about 0.6 MB each; matches the ground-truth cache
 
 
 @dataclass(frozen=True)
