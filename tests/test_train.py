@@ -17,7 +17,7 @@ from stable_baselines3.common.torch_layers import CombinedExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import tactile_env
-from agents.learned import LearnedAgent
+from agents.learned import SHIPPED_POLICY, LearnedAgent
 from train.callbacks import final_rmse_mm
 from train.cli import main
 from train.config import algo_kwargs, resolve, resolve_policy_kwargs
@@ -143,6 +143,8 @@ def test_a_file_without_the_env_id_raises(tmp_path):
         (["--algo", "ppo", "--out", "x", "--n-envs", "-2"], "positive integer"),
         (["--algo", "ppo", "--out", "x", "--max-contacts", "1.5"], "must be an integer"),
         (["--algo", "ppo", "--out", "x", "--objects", "arch,,wave"], "empty entry"),
+        (["--algo", "ppo", "--out", "x", "--objects", "arch,cube"], "unknown object 'cube'"),
+        (["--algo", "ppo", "--out", "x", "--eval-objects", "random-test:x"], "random-test:x"),
         (["--out", "x"], "--algo is required"),
         (["--algo", "ppo"], "--out"),
         (["--algo", "ppo", "--out", "x", "--config", "missing.yml"], "does not exist"),
@@ -246,6 +248,16 @@ def test_the_learned_agent_loads_the_model_and_plays_an_episode(run_dir):
     env.close()
 
 
+def test_the_shipped_policy_is_the_default_and_acts_on_150_contacts():
+    env = gym.make("TactileExplore-v0", object="arch", max_contacts=150)
+    agent = LearnedAgent(env)
+    assert Path(agent.path) == SHIPPED_POLICY and SHIPPED_POLICY.stat().st_size <= 5 * 2**20
+    obs, _ = env.reset(seed=0)
+    action, _ = agent.predict(obs)
+    assert agent.algo_ == "ppo" and env.action_space.contains(action)
+    env.close()
+
+
 def test_the_learned_agent_refuses_another_max_contacts(run_dir):
     env = gym.make("TactileExplore-v0", object="arch", max_contacts=MAX_CONTACTS + 1)
     obs, _ = env.reset(seed=0)
@@ -272,6 +284,9 @@ def test_resume_continues_from_the_latest_checkpoint(run_dir, tmp_path):
     main(["--out", str(resumed), "--resume", "--timesteps", "384", "--no-progress-bar"])
     assert PPO.load(resumed / "model.zip").num_timesteps == 384
     assert read_config(resumed).timesteps == 384
+    stored = yaml.safe_load((resumed / "config.yml").read_text())
+    assert "--resume" not in stored["provenance"]["command"]
+    assert stored["resumes"][0]["from"].endswith("model_128_steps.zip")
     assert latest_checkpoint(resumed).name == "model_384_steps.zip"
     with np.load(resumed / "evaluations.npz") as data:
         assert data["timesteps"].tolist() == [0, 128, 256, 384]
@@ -283,7 +298,7 @@ def test_sac_trains_and_the_agent_tells_it_from_ppo_without_its_config(tmp_path)
         "buffer_size": 200,
         "learning_starts": 32,
         "batch_size": 16,
-        "policy_kwargs": TINY_HYPERPARAMS["policy_kwargs"],
+        "policy_kwargs": {"features_extractor_class": "tactile", "net_arch": [16]},
     }
     conf.write_text(yaml.safe_dump({"TactileExplore-v0": section}))
     out = tmp_path / "sac"

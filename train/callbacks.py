@@ -1,0 +1,145 @@
+"""Evaluation of a policy on held-out objects, during training and after."""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+import tactile_env
+from train.config import ENV_ID
+
+#: observation -> action (2,), e.g. ``lambda obs: model.predict(obs, deterministic=True)[0]``.
+Policy = Callable[[Mapping[str, np.ndarray]], np.ndarray]
+
+
+def final_rmse_mm(policy: Policy, env: gym.Env, objects: Sequence[str], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Run one full episode per object; the final and the start RMSE of each [mm], shapes (n_objects,).
+
+    The env is reset with ``options={"object": spec}`` and ``seed`` for every object, so the
+    figures of two policies (or two checkpoints) are comparable episode by episode.
+    """
+    final = np.empty(len(objects))
+    start = np.empty(len(objects))
+    for k, spec in enumerate(objects):
+        obs, info = env.reset(seed=seed, options={"object": spec})
+        start[k] = info["start_rmse"]
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            done = terminated or truncated
+        final[k] = info["rmse"]
+    return final, start
+
+
+class HeldOutEvalCallback(BaseCallback):
+    """Every ``eval_freq`` env steps, the deterministic policy's final RMSE on held-out objects.
+
+    Writes ``evaluations.npz`` (``timesteps`` (n_evals,), ``final_rmse`` (n_evals, n_objects)
+    [mm], ``start_rmse`` (n_objects,) [mm], ``objects``) and ``evaluations.csv`` (one row per
+    evaluation: timesteps, the mean final RMSE, then one column per object) into ``out_dir``.
+    An existing history there is continued (a resumed run), up to the
+    model's ``num_timesteps``. The policy is evaluated when
+    training starts (if the history is empty) and when it ends, so the curve has both ends.
+
+    Arguments:
+        objects: env object specs never trained on (test-family shapes, the paper's objects).
+        env_kwargs: keyword arguments of the evaluation env (those of the training envs).
+        eval_freq: env steps (all envs together) between evaluations.
+        out_dir: the run directory.
+        seed: the seed of every evaluation episode.
+    """
+
+    def __init__(
+        self,
+        objects: Sequence[str],
+        env_kwargs: Mapping[str, Any],
+        eval_freq: int,
+        out_dir: Path,
+        seed: int = 0,
+        verbose: int = 1,
+    ) -> None:
+        super().__init__(verbose)
+        if not objects:
+            raise ValueError("HeldOutEvalCallback needs at least one evaluation object")
+        self.objects = tuple(objects)
+        self.env_kwargs = dict(env_kwargs)
+        self.eval_freq = int(eval_freq)
+        self.out_dir = Path(out_dir)
+        self.seed = seed
+        self.timesteps_: list[int] = []
+        self.final_rmse_: list[np.ndarray] = []
+        self.start_rmse_: np.ndarray | None = None
+
+    @property
+    def npz_path(self) -> Path:
+        return self.out_dir / "evaluations.npz"
+
+    @property
+    def csv_path(self) -> Path:
+        return self.out_dir / "evaluations.csv"
+
+    def _init_callback(self) -> None:
+        tactile_env.register_envs()
+        self._env = gym.make(ENV_ID, object=self.objects[0], **self.env_kwargs)
+        if self.npz_path.exists():
+            with np.load(self.npz_path) as data:
+                if tuple(data["objects"]) != self.objects:
+                    raise ValueError(f"{self.npz_path} holds evaluations on other objects: {list(data['objects'])}")
+                # A run resumed from an earlier checkpoint forgets what came after that checkpoint.
+                kept = data["timesteps"] <= self.model.num_timesteps
+                self.timesteps_ = [int(t) for t in data["timesteps"][kept]]
+                self.final_rmse_ = list(data["final_rmse"][kept])
+                self.start_rmse_ = data["start_rmse"]
+
+    def _on_training_start(self) -> None:
+        if not self.timesteps_:
+            self.evaluate()
+        self._next_eval = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next_eval:
+            self.evaluate()
+            self._next_eval = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
+        return True
+
+    def _on_training_end(self) -> None:
+        if not self.timesteps_ or self.timesteps_[-1] != self.num_timesteps:
+            self.evaluate()
+        self._env.close()
+
+    def evaluate(self) -> float:
+        """Evaluate now, append to the history and the files; the mean final RMSE [mm]."""
+        final, start = final_rmse_mm(
+            lambda obs: self.model.predict(obs, deterministic=True)[0], self._env, self.objects, self.seed
+        )
+        self.timesteps_.append(int(self.num_timesteps))
+        self.final_rmse_.append(final)
+        self.start_rmse_ = start
+        mean = float(np.mean(final))
+        self.logger.record("eval/mean_final_rmse_mm", mean)
+        if self.verbose:
+            print(f"eval at {self.num_timesteps} steps: mean final RMSE {mean:.3f} mm over {len(self.objects)} objects")
+        self._write()
+        return mean
+
+    def _write(self) -> None:
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        final = np.array(self.final_rmse_)
+        np.savez(
+            self.npz_path,
+            timesteps=np.array(self.timesteps_),
+            final_rmse=final,
+            start_rmse=self.start_rmse_,
+            objects=np.array(self.objects),
+        )
+        with self.csv_path.open("w", newline="") as stream:
+            writer = csv.writer(stream)
+            writer.writerow(["timesteps", "mean_final_rmse_mm", *self.objects])
+            for timesteps, row in zip(self.timesteps_, final, strict=True):
+                writer.writerow([timesteps, f"{row.mean():.4f}", *(f"{value:.4f}" for value in row)])

@@ -1,0 +1,86 @@
+"""The vectorised training envs: TactileExplore-v0 behind Monitor, in a Dummy- or SubprocVecEnv."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+
+import tactile_env
+from train.config import ENV_ID
+
+#: Episode-end entries of ``info`` that Monitor writes into monitor.csv beside return and length.
+MONITOR_KEYWORDS = ("rmse", "start_rmse")
+
+
+class ObjectSampler(gym.Wrapper):
+    """Draws the object of each episode uniformly from ``specs`` (reset option ``object``).
+
+    The draw uses a generator of its own, seeded by the seed of the first seeded reset, so that
+    the choice is made before the env resets (and draws from its own RNG).
+
+    Arguments:
+        env: a TactileExplore-v0 env.
+        specs: object specs of the env (built-in names, ``random:K``, ``random``, mesh paths...).
+    """
+
+    def __init__(self, env: gym.Env, specs: Sequence[str]) -> None:
+        super().__init__(env)
+        if not specs:
+            raise ValueError("ObjectSampler needs at least one object spec")
+        self.specs = tuple(specs)
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        options = dict(options or {})
+        options.setdefault("object", self.specs[int(self._rng.integers(len(self.specs)))])
+        return self.env.reset(seed=seed, options=options)
+
+
+def make_env_fn(
+    specs: Sequence[str], env_kwargs: dict[str, Any], monitor_path: Path | None = None, append: bool = False
+) -> Callable[[], gym.Env]:
+    """A picklable constructor of one training env (for SubprocVecEnv's workers).
+
+    ``append`` continues an existing monitor file (a resumed run) instead of replacing it.
+    """
+
+    def make() -> gym.Env:
+        tactile_env.register_envs()
+        env = gym.make(ENV_ID, object=specs[0], **env_kwargs)
+        if len(specs) > 1:
+            env = ObjectSampler(env, specs)
+        filename = None if monitor_path is None else str(monitor_path)
+        return Monitor(env, filename=filename, info_keywords=MONITOR_KEYWORDS, override_existing=not append)
+
+    return make
+
+
+def make_vec_env(
+    specs: Sequence[str],
+    env_kwargs: dict[str, Any],
+    n_envs: int,
+    monitor_dir: Path | None = None,
+    append: bool = False,
+) -> VecEnv:
+    """``n_envs`` monitored envs: a DummyVecEnv for one, a SubprocVecEnv (one process each) for more.
+
+    A script that builds the SubprocVecEnv must guard its entry point with
+    ``if __name__ == "__main__":``, since the workers re-import the main module.
+    """
+    if monitor_dir is not None:
+        monitor_dir.mkdir(parents=True, exist_ok=True)
+    fns = [
+        make_env_fn(specs, env_kwargs, None if monitor_dir is None else monitor_dir / f"env_{rank}", append)
+        for rank in range(n_envs)
+    ]
+    if n_envs == 1:
+        return DummyVecEnv(fns)
+    return SubprocVecEnv(fns)

@@ -1,0 +1,97 @@
+"""The training curve of a run: ``python -m train.plot runs/NAME [--png PATH] [--csv PATH]``.
+
+Writes a CSV of the training episodes (from ``monitor/*.monitor.csv``: env steps so far,
+return, final and start RMSE [mm]) and a PNG with two panels: the final RMSE of the training
+episodes (moving mean) and the mean final RMSE on the held-out objects (``evaluations.csv``),
+both against env steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+EPISODE_COLUMNS = ("timesteps", "return_mm", "final_rmse_mm", "start_rmse_mm")
+
+
+def training_episodes(run_dir: Path) -> np.ndarray:
+    """The training episodes of all envs, shape (n_episodes, 4) (see EPISODE_COLUMNS), by env steps.
+
+    The envs of a VecEnv step together, so an episode of env i that ends after s steps of env i
+    ends after n_envs * s steps in all. Episodes cut short by an interruption leave no row, so
+    after a resume the figure runs slightly behind the true count.
+    """
+    paths = sorted((Path(run_dir) / "monitor").glob("*.monitor.csv"))
+    tables = []
+    for path in paths:
+        with path.open() as stream:
+            stream.readline()  # Monitor's JSON header
+            rows = [
+                (int(r["l"]), float(r["r"]), float(r["rmse"]), float(r["start_rmse"])) for r in csv.DictReader(stream)
+            ]
+        if rows:
+            table = np.array(rows, dtype=float)
+            tables.append(np.column_stack([len(paths) * np.cumsum(table[:, 0]), table[:, 1:]]))
+    if not tables:
+        return np.zeros((0, len(EPISODE_COLUMNS)))
+    episodes = np.vstack(tables)
+    return episodes[np.argsort(episodes[:, 0], kind="stable")]
+
+
+def held_out_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Env steps and mean final RMSE [mm] of the held-out evaluations, each (n_evals,)."""
+    with (Path(run_dir) / "evaluations.csv").open() as stream:
+        rows = list(csv.DictReader(stream))
+    return np.array([int(r["timesteps"]) for r in rows]), np.array([float(r["mean_final_rmse_mm"]) for r in rows])
+
+
+def write_episodes_csv(episodes: np.ndarray, path: Path) -> None:
+    with path.open("w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(EPISODE_COLUMNS)
+        for timesteps, *values in episodes:
+            writer.writerow([int(timesteps), *(f"{value:.4f}" for value in values)])
+
+
+def plot(run_dir: Path, png_path: Path, window: int = 20) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, no display
+    import matplotlib.pyplot as plt
+
+    episodes = training_episodes(run_dir)
+    steps, held_out = held_out_curve(run_dir)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    if len(episodes):
+        left.plot(episodes[:, 0], episodes[:, 2], ".", ms=3, alpha=0.4, color="tab:blue")
+        if len(episodes) >= window:
+            moving = np.convolve(episodes[:, 2], np.ones(window) / window, mode="valid")
+            left.plot(episodes[window - 1 :, 0], moving, color="tab:blue", label=f"moving mean of {window}")
+            left.legend()
+    left.set(xlabel="env steps", ylabel="final RMSE [mm]", title="training episodes")
+    right.plot(steps, held_out, "o-", color="tab:orange")
+    right.set(xlabel="env steps", ylabel="mean final RMSE [mm]", title="held-out objects (deterministic)")
+    for axis in (left, right):
+        axis.grid(alpha=0.3)
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m train.plot", description=__doc__)
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--png", type=Path, help="default RUN_DIR/training_curve.png")
+    parser.add_argument("--csv", type=Path, help="default RUN_DIR/training_episodes.csv")
+    args = parser.parse_args(argv)
+    if not (args.run_dir / "evaluations.csv").is_file():
+        parser.error(f"{args.run_dir} has no evaluations.csv (was it trained with --eval-freq 0?)")
+    write_episodes_csv(training_episodes(args.run_dir), args.csv or args.run_dir / "training_episodes.csv")
+    plot(args.run_dir, args.png or args.run_dir / "training_curve.png")
+
+
+if __name__ == "__main__":
+    main()
