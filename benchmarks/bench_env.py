@@ -76,6 +76,19 @@ def construction_and_reset(object_name: str, repeats: int) -> tuple[list[float],
     return constructions, resets, first_ms + first_reset_ms
 
 
+def switching_resets(object_names: tuple[str, str], repeats: int) -> list[float]:
+    """Times [ms] of resets that change the object, both ground truths already cached."""
+    env = TactileExploreEnv(object_names[0])
+    for name in object_names:
+        env.reset(options={"object": name})
+    times = []
+    for k in range(repeats):
+        _, ms = _timed(lambda name=object_names[k % 2]: env.reset(options={"object": name}))
+        times.append(ms)
+    env.close()
+    return times
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--object", default="arch")
@@ -85,6 +98,8 @@ def main() -> None:
     print(f"object {args.object}: first construction + reset (ground truth from disk or computed) {first_ms:.0f} ms")
     print(f"env construction: median {np.median(constructions):.1f} ms")
     print(f"reset (ground truth cached): median {np.median(resets):.1f} ms")
+    switching = switching_resets((args.object, "block" if args.object != "block" else "arch"), 10)
+    print(f"reset to another object (both ground truths cached): median {np.median(switching):.1f} ms")
     times = step_breakdown(args.object, args.episodes)
     print(f"\nmedian step time [ms] over {args.episodes} episodes of random waypoints")
     header = "contacts  step   tap  reconstruction  rmse  | full recomputation"

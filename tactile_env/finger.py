@@ -171,8 +171,8 @@ class Finger:
         self.simulation = simulation
         self.workspace = workspace
         self.config = config
-        hull_vertices_m = config.hull_vertices_m()
-        simulation.set_finger(hull_vertices_m, config.hull_faces(hull_vertices_m))
+        self.hull_vertices_m = config.hull_vertices_m()
+        simulation.set_finger(self.hull_vertices_m, config.hull_faces(self.hull_vertices_m))
         self._taxels_local_m = config.taxel_positions_m()
         self._centre_weight_sum = float(self._taxel_weights(np.zeros((1, 3))).sum())
         # Calibration: a press at the pad centre reads its true force (the "learned correlation").

@@ -26,7 +26,7 @@ from tactile_env.finger import Finger
 from tactile_env.reconstruction import natural_neighbour, padding_points
 from tactile_env.workspace import Workspace
 
-GROUND_TRUTH_VERSION = 1  # bump when the tapping or the interpolation changes what is stored
+GROUND_TRUTH_VERSION = 2  # bump when the tapping or the interpolation changes what is stored
 _MEMORY_CACHE: dict[str, GroundTruth] = {}
 _MEMORY_CACHE_LIMIT = 64
 
@@ -68,6 +68,8 @@ def cache_key(object_key: str, finger: Finger, spacing_m: float) -> str:
         "version": GROUND_TRUTH_VERSION,
         "object": object_key,
         "finger": dataclasses.asdict(finger.config),
+        # The geometry actually simulated, so a change of how it is built also invalidates the cache.
+        "finger_geometry": hashlib.sha1(np.round(finger.hull_vertices_m, 9).tobytes()).hexdigest(),
         "workspace": dataclasses.asdict(finger.workspace),
         "spacing_m": spacing_m,
     }
