@@ -292,23 +292,28 @@ class _TriangulationGeometry:
         self._centre_power = (self.centres**2).sum(axis=1) - self.radii**2
         self._site_tree: cKDTree | None = None
 
-    def cavity_pairs(self, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """All (query index, triangle index) with the query inside the triangle's circumcircle."""
-        n_queries, n_triangles = len(query_xy), len(self.simplices)
-        if n_queries * n_triangles <= 4_000_000:
+    def cavity_pairs(self, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """All (query index, triangle index) with the query inside the triangle's circumcircle.
+
+        Also returns the dense (n_queries, n_triangles) in-circle mask when it was built (small
+        problems), else None.
+        """
+        n_triangles = len(self.simplices)
+        if len(query_xy) * n_triangles <= 4_000_000:
             # |q - c|^2 < r^2 expanded; written out rather than as a matrix product, because a
             # (m, 2) x (2, t) product gains nothing from BLAS threads and suffers from them.
             cross_term = query_xy[:, :1] * self.centres[None, :, 0] + query_xy[:, 1:] * self.centres[None, :, 1]
             power = (query_xy**2).sum(axis=1)[:, None] - 2.0 * cross_term + self._centre_power[None, :]
-            query_index, triangle_index = np.nonzero(power < 0.0)
-            return query_index, triangle_index
+            inside = power < 0.0
+            query_index, triangle_index = np.nonzero(inside)
+            return query_index, triangle_index, inside
         hits = cKDTree(query_xy).query_ball_point(self.centres, self.radii, return_sorted=False)
         lengths = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
         query_index = (
             np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]) if lengths.sum() else np.zeros(0, int)
         )
         triangle_index = np.repeat(np.arange(n_triangles), lengths)
-        return query_index, triangle_index
+        return query_index, triangle_index, None
 
     def interpolate(self, z: np.ndarray, query_xy: np.ndarray, duplicate_tolerance_m: float) -> np.ndarray:
         """Exact Sibson values at queries strictly inside the hull, shape (len(query_xy),)."""
@@ -322,16 +327,17 @@ class _TriangulationGeometry:
         if len(off_site) == 0:
             return values
         queries = query_xy[off_site]
-        query_index, triangle_index = self.cavity_pairs(queries)
+        query_index, triangle_index, inside = self.cavity_pairs(queries)
         n_triangles = len(self.simplices)
-        pair_keys = query_index * n_triangles + triangle_index  # sorted: np.nonzero is row-major
-        order = np.argsort(pair_keys, kind="stable")
-        pair_keys_sorted = pair_keys[order]
+        if inside is None:
+            pair_keys_sorted = np.sort(query_index * n_triangles + triangle_index)
 
         def in_cavity(neighbour: np.ndarray) -> np.ndarray:
+            """Whether the neighbour across an edge (-1: none) is in the same query's cavity."""
+            if inside is not None:
+                return (neighbour >= 0) & inside[query_index, np.maximum(neighbour, 0)]
             keys = query_index * n_triangles + neighbour
-            position = np.searchsorted(pair_keys_sorted, keys)
-            position = np.minimum(position, len(pair_keys_sorted) - 1)
+            position = np.minimum(np.searchsorted(pair_keys_sorted, keys), len(pair_keys_sorted) - 1)
             return (neighbour >= 0) & (pair_keys_sorted[position] == keys)
 
         q = queries[query_index]
