@@ -1,29 +1,32 @@
-"""The oracle: a greedy explorer that may read the benchmark surface, to frame the curves from above."""
+"""The oracle: a greedy explorer that may read the benchmark scan, to frame the curves from above."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from agents.base import Agent, check_integer
 from tactile_env.reconstruction import IncrementalNaturalNeighbour, padding_points, rmse_mm
+from tactile_env.workspace import scan_grid_xy_m
 
 
 class OracleAgent(Agent):
     """Greedy one-step lookahead on the true error; the only agent that reads the ground truth.
 
-    At each step it considers the ``n_candidates`` query-grid points where the current
-    reconstruction is furthest from the benchmark surface, predicts the contact a tap there
-    would give as the benchmark surface's height at that point, and picks the one whose
-    insertion lowers the RMSE most. The prediction is made on its own copy of the
-    reconstruction, so the env's state is never touched. Greedy choices are not provably
-    optimal, so this is a strong reference rather than a bound in the strict sense.
+    Its waypoints are the nodes of the benchmark scan (the 2.5 mm grid), because for those the
+    scan already holds the contact a tap gives, exactly (taps are deterministic and noise-free
+    there). At each step it ranks the nodes by how far the current reconstruction is from their
+    contact's height, tries the ``n_candidates`` worst on its own copy of the reconstruction
+    (the env's state is never touched), and picks the one that lowers the RMSE most. Greedy
+    choices are not provably optimal, so this is a strong reference rather than a strict bound;
+    with contact noise or a random pose its predictions are no longer exact.
 
     Arguments:
-        env: the environment (the oracle reads ``env.unwrapped.truth.surface_m`` at every decision).
+        env: the environment (the oracle reads ``env.unwrapped.truth`` at every decision).
         seed: unused (the oracle is deterministic), kept for the common interface.
-        n_candidates: how many of the largest-error grid points are tried per decision.
+        n_candidates: how many of the worst-fitting scan nodes are tried per decision.
     """
 
     score_map = "gain_mm"
@@ -51,14 +54,28 @@ class OracleAgent(Agent):
         for contact in contacts_m[self.n_seen_ :]:
             self.surface_.add(contact[:2], contact[2])
         self.n_seen_ = len(contacts_m)
-        truth = self.env.unwrapped.truth.surface_m
-        query = self.workspace.query_xy_m
-        error = np.abs(self.surface_.values - truth)
-        candidates = np.argsort(-error, kind="stable")[: self.n_candidates]
-        before = rmse_mm(self.surface_.values, truth)
-        gains = np.array([before - rmse_mm(self.surface_.values_with(query[c], truth[c]), truth) for c in candidates])
+        truth = self.env.unwrapped.truth
+        nodes_m = scan_grid_xy_m(self.workspace, truth.spacing_m)
+        scan_contacts_m = truth.grid_contacts_m
+        # Rank the nodes by the misfit at the query point nearest to the contact each would add.
         n = self.workspace.query_grid_n
+        cell = np.rint(scan_contacts_m[:, :2] / self.workspace.high_xy_m * (n - 1)).astype(int)
+        np.clip(cell, 0, n - 1, out=cell)
+        misfit = np.abs(self.surface_.values[cell[:, 0] * n + cell[:, 1]] - scan_contacts_m[:, 2])
+        if len(contacts_m):
+            # A node whose contact is already in the cloud cannot help (observations hold float32).
+            distance, _ = cKDTree(contacts_m[:, :2]).query(scan_contacts_m[:, :2])
+            misfit[distance < 1e-5] = -np.inf
+        candidates = np.argsort(-misfit, kind="stable")[: self.n_candidates]
+        before = rmse_mm(self.surface_.values, truth.surface_m)
+        gains = np.array(
+            [
+                before
+                - rmse_mm(self.surface_.values_with(scan_contacts_m[c, :2], scan_contacts_m[c, 2]), truth.surface_m)
+                for c in candidates
+            ]
+        )
         gain_map = np.zeros(n * n)
-        gain_map[candidates] = gains
+        gain_map[cell[candidates, 0] * n + cell[candidates, 1]] = gains
         self.last_maps_ = {"gain_mm": gain_map.reshape(n, n)}
-        return query[candidates[int(np.argmax(gains))]]
+        return nodes_m[candidates[int(np.argmax(gains))]]

@@ -24,7 +24,7 @@ import numpy as np
 
 from tactile_env.finger import Finger
 from tactile_env.reconstruction import natural_neighbour, padding_points
-from tactile_env.workspace import Workspace
+from tactile_env.workspace import scan_grid_xy_m
 
 GROUND_TRUTH_VERSION = 2  # bump when the tapping or the interpolation changes what is stored
 _MEMORY_CACHE: dict[str, GroundTruth] = {}
@@ -52,14 +52,6 @@ def default_cache_dir() -> Path:
     """Where ground truths are stored between processes."""
     configured = os.environ.get("TACTILE_ENV_CACHE_DIR")
     return Path(configured) if configured else Path.home() / ".cache" / "tactile_env"
-
-
-def scan_grid_xy_m(workspace: Workspace, spacing_m: float) -> np.ndarray:
-    """Nodes of the scan grid over the workspace, edges included, shape (n, 2) [m], x-major."""
-    xs = np.arange(0.0, workspace.size_x_m + 1e-9, spacing_m)
-    ys = np.arange(0.0, workspace.size_y_m + 1e-9, spacing_m)
-    grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
-    return np.column_stack([grid_x.ravel(), grid_y.ravel()])
 
 
 def cache_key(object_key: str, finger: Finger, spacing_m: float) -> str:

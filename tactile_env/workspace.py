@@ -78,3 +78,11 @@ class Workspace:
         xy_m = np.asarray(xy_m, dtype=float)
         inside = (xy_m >= self.low_xy_m - tolerance_m) & (xy_m <= self.high_xy_m + tolerance_m)
         return np.all(inside, axis=-1)
+
+
+def scan_grid_xy_m(workspace: Workspace, spacing_m: float) -> np.ndarray:
+    """Nodes of the benchmark scan's grid over the workspace, edges included, shape (n, 2) [m], x-major."""
+    xs = np.arange(0.0, workspace.size_x_m + 1e-9, spacing_m)
+    ys = np.arange(0.0, workspace.size_y_m + 1e-9, spacing_m)
+    grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
+    return np.column_stack([grid_x.ravel(), grid_y.ravel()])
