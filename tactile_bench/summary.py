@@ -84,7 +84,9 @@ def summarise(curves: Curves, target_rmse_mm: float) -> dict:
                 on = (
                     np.concatenate([curves.on_object[(o, agent)] for o in curves.objects]) if rmse is not None else None
                 )
-                times = None
+                # Robot time over all episodes of all objects (the same number of runs per object).
+                per_object_times = [curves.total_time_s.get((o, agent)) for o in curves.objects]
+                times = None if any(t is None for t in per_object_times) else np.concatenate(per_object_times)
             else:
                 rmse = curves.rmse_mm.get((obj, agent))
                 on = curves.on_object.get((obj, agent))
@@ -108,6 +110,8 @@ def summarise(curves: Curves, target_rmse_mm: float) -> dict:
             stats["contacts_to_target_mean"] = float(np.mean(reached)) if reached else None
             if times is not None:
                 stats["robot_time_total_s_mean"] = float(times[:, -1].mean())
+            if times is not None and obj != AVERAGE:
+                # Per object only: the average row's curves are means over objects, its times are not.
                 reach_times = [float(times[i, r - 1]) for i, r in enumerate(reach) if r is not None]
                 stats["robot_time_to_target_s_mean"] = float(np.mean(reach_times)) if reach_times else None
             decision = curves.decision_ms.get((obj, agent))
@@ -125,7 +129,7 @@ def markdown_table(summary: dict) -> str:
     target = summary["target_rmse_mm"]
     header = (
         ["object", "agent", "runs"] + [f"RMSE@{n} [mm]" for n in checkpoints]
-        + ["AUC [mm·contacts]", "on object", f"contacts to {target:g} mm", "robot time [s]"]
+        + ["AUC [mm·contacts]", "on object", f"contacts to {target:g} mm", "robot time, whole episode [s]"]
     )  # fmt: skip
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for obj, entry in summary["objects"].items():

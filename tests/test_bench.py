@@ -3,6 +3,7 @@
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from tactile_bench import cli
@@ -33,6 +34,18 @@ def test_results_csv_schema_and_shared_seeds(tmp_path):
     summary = summarise(curves, target_rmse_mm=3.0)
     assert set(summary["objects"]) == {"arch", "average"}
     assert summary["objects"]["arch"]["random"]["runs"] == 2
+    random_arch = summary["objects"]["arch"]["random"]
+    assert random_arch["robot_time_total_s_mean"] == pytest.approx(
+        np.mean(
+            [
+                sum(float(r["robot_time_s"]) for r in rows if r["agent"] == "random" and r["run"] == str(k))
+                for k in (0, 1)
+            ]
+        )
+    )
+    assert summary["objects"]["average"]["random"]["robot_time_total_s_mean"] == pytest.approx(
+        random_arch["robot_time_total_s_mean"]
+    )
 
 
 def test_interrupted_benchmark_resumes_without_losing_finished_runs(tmp_path):
