@@ -252,12 +252,20 @@ class Finger:
             + 2.0 * ((taps - 1) * config.extension_m + last_extension_m) / config.tap_speed_m_s
         )
         self._hand_xy_m = xy
-        weights = np.array([max(-p.distance_m, 0.0) for p in points])
-        if weights.sum() <= 0.0:
-            weights = np.ones(len(points))
-        positions = np.array([p.position_on_body_m for p in points])
-        on_object_share = weights[[p.body == OBJECT_NAME for p in points]].sum() / weights.sum()
-        contact_m = weights @ positions / weights.sum()
+        if not points:
+            # Not seen in our scenes; if pybullet ever reports no contact point at the detected
+            # pose, the pad's lowest point stands in, and the table is told apart by height.
+            points = self.simulation.closest_points(0.001)
+        if points:
+            weights = np.array([max(-p.distance_m, 0.0) for p in points])
+            if weights.sum() <= 0.0:
+                weights = np.ones(len(points))
+            positions = np.array([p.position_on_body_m for p in points])
+            on_object_share = weights[[p.body == OBJECT_NAME for p in points]].sum() / weights.sum()
+            contact_m = weights @ positions / weights.sum()
+        else:
+            contact_m = np.array([xy[0], xy[1], max(touch_height_m, 0.0)])
+            on_object_share = float(touch_height_m > self.config.contact_tolerance_m)
         return TapResult(
             contact_m=contact_m,
             on_object=bool(on_object_share > 0.5),
