@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from functools import lru_cache
 
 import numpy as np
@@ -85,18 +86,29 @@ class GridAgent(Agent):
     end of the lattice the scan starts again.
 
     Arguments:
-        n_contacts: the contact budget the lattice is laid out for.
+        n_contacts: the contact budget the lattice is laid out for; None (the default) takes the
+            episode's budget from the observation (the length of its ``contact_mask``).
     """
 
-    def __init__(self, workspace: Workspace | EnvLike, *, seed: int | None = None, n_contacts: int = 150) -> None:
+    def __init__(
+        self, workspace: Workspace | EnvLike, *, seed: int | None = None, n_contacts: int | None = None
+    ) -> None:
         super().__init__(workspace, seed=seed)
-        check_integer("GridAgent.n_contacts", n_contacts, 1)
+        if n_contacts is not None:
+            check_integer("GridAgent.n_contacts", n_contacts, 1)
         self.n_contacts = n_contacts
 
-    def waypoints_m(self) -> np.ndarray:
-        """All lattice waypoints in visiting order, (nx * ny, 2) [m]."""
-        return boustrophedon_lattice_m(self.workspace, raster_shape(self.workspace, int(self.n_contacts)))
+    def waypoints_m(self, budget: int | None = None) -> np.ndarray:
+        """All lattice waypoints in visiting order, (nx * ny, 2) [m], for ``n_contacts`` or else ``budget``."""
+        n_contacts = self.n_contacts if self.n_contacts is not None else budget
+        if n_contacts is None:
+            raise ValueError("GridAgent needs n_contacts, or a budget from the observation")
+        return boustrophedon_lattice_m(self.workspace, raster_shape(self.workspace, int(n_contacts)))
+
+    def _act(self, obs: Mapping[str, np.ndarray], slot: int) -> np.ndarray:
+        self.budget_ = len(obs["contact_mask"])
+        return super()._act(obs, slot)
 
     def _next_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        waypoints = self.waypoints_m()
+        waypoints = self.waypoints_m(getattr(self, "budget_", None))
         return waypoints[len(contacts_m) % len(waypoints)]

@@ -289,3 +289,19 @@ def test_agents_run_in_sb3_evaluate_policy(name: str) -> None:
         agent, DummyVecEnv([BoxEnv, BoxEnv]), n_eval_episodes=4, return_episode_rewards=True, warn=False
     )
     assert lengths == [6, 6, 6, 6] and len(rewards) == 4
+
+
+def test_grid_lays_its_lattice_out_for_the_episode_budget() -> None:
+    agent = make("grid", None)
+    agent.reset()
+    budget = 50
+    contacts: list[list[float]] = []
+    for _ in range(budget):
+        action, _ = agent.predict(observation(np.array(contacts).reshape(-1, 3), max_contacts=budget))
+        xy_m = WORKSPACE.action_to_xy_m(action)
+        contacts.append([xy_m[0], xy_m[1], 0.0])
+    waypoints = np.array(contacts)[:, :2]
+    nx, ny = raster_shape(WORKSPACE, budget)
+    assert nx * ny >= budget
+    # The whole workspace is covered within the budget: no gap wider than about one lattice cell.
+    assert coverage_gap_m(WORKSPACE, waypoints) <= np.hypot(WORKSPACE.size_x_m / nx, WORKSPACE.size_y_m / ny)
