@@ -9,6 +9,8 @@ others go on. ``OUT/results.csv`` is the concatenation of all run files.
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
 import os
 import time
 import traceback
@@ -43,8 +45,11 @@ class RunSpec:
 
     @property
     def file_name(self) -> str:
+        """Names everything the run's rows depend on, so a resume never reuses a run made otherwise."""
         safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in f"{self.object}__{self.agent}")
-        return f"{safe}__run{self.run:03d}.csv"
+        settings = json.dumps({"seed": self.seed, "contacts": self.contacts, "env": self.env_kwargs}, sort_keys=True)
+        digest = hashlib.sha1(settings.encode()).hexdigest()[:10]
+        return f"{safe}__run{self.run:03d}__{digest}.csv"
 
 
 def run_seed(base_seed: int, object_spec: str, run: int) -> int:

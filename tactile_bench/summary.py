@@ -95,7 +95,7 @@ def summarise(curves: Curves, target_rmse_mm: float) -> dict:
                 continue
             contacts = rmse.shape[1] - 1
             stats = {"runs": len(rmse), "start_rmse_mm": float(rmse[:, 0].mean())}
-            for n in CHECKPOINTS:
+            for n in sorted({*CHECKPOINTS, contacts}):  # the final RMSE always, whatever the budget
                 if n <= contacts:
                     stats[f"rmse_at_{n}_mean"] = float(rmse[:, n].mean())
                     stats[f"rmse_at_{n}_std"] = float(rmse[:, n].std())
@@ -125,7 +125,9 @@ def summarise(curves: Curves, target_rmse_mm: float) -> dict:
 def markdown_table(summary: dict) -> str:
     """The summary as a Markdown table, one row per (object, agent)."""
     sample = next(iter(next(iter(summary["objects"].values())).values()))
-    checkpoints = [n for n in CHECKPOINTS if f"rmse_at_{n}_mean" in sample]
+    checkpoints = sorted(
+        int(key.split("_")[2]) for key in sample if key.startswith("rmse_at_") and key.endswith("_mean")
+    )
     target = summary["target_rmse_mm"]
     header = (
         ["object", "agent", "runs"] + [f"RMSE@{n} [mm]" for n in checkpoints]

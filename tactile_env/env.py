@@ -133,7 +133,13 @@ class TactileExploreEnv(gym.Env):
         # A fixed object is loaded (and its errors raised) now, not at the first reset.
         self._set_object_spec(self.object_spec)
 
-        self._simulation = Simulation(gui=render_mode == "human")
+        margin_m = 0.05  # the table reaches well past the workspace, under every pose of the finger
+        self._simulation = Simulation(
+            gui=render_mode == "human",
+            visuals=render_mode is not None,
+            table_half_extents_m=(0.5 * self.workspace.size_x_m + margin_m, 0.5 * self.workspace.size_y_m + margin_m),
+            table_centre_xy_m=(0.5 * self.workspace.size_x_m, 0.5 * self.workspace.size_y_m),
+        )
         self._finger = Finger(self._simulation, self.workspace, self.finger_config)
         padding = padding_points(self.workspace.low_xy_m, self.workspace.high_xy_m)
         self._surface = IncrementalNaturalNeighbour(self.workspace.query_xy_m, padding, np.zeros(len(padding)))

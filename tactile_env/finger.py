@@ -191,7 +191,10 @@ class Finger:
         With a ``scene_key`` naming the object's geometry and pose, the sampled surface is kept
         in a per-process cache, so a scene seen before costs nothing.
         """
-        cache_key = None if scene_key is None else (scene_key, self.ENVELOPE_CELL_M, self.workspace)
+        # The sampled area reaches past the workspace by the pad's size, so the pad enters the key.
+        cache_key = (
+            None if scene_key is None else (scene_key, self.ENVELOPE_CELL_M, self.workspace, self.config.semi_axes_m)
+        )
         if cache_key is not None and cache_key in _SURFACE_CACHE:
             self._origin_m, self._surface_m = _SURFACE_CACHE[cache_key]
             return
@@ -292,6 +295,8 @@ class Finger:
         distance, where = self._separation_m(xy, height, search_m)
         while distance <= 0.0:  # the estimate was low: back off until the bodies are apart
             height += 0.002
+            if height > 2.0 * self.workspace.height_m + 0.1:
+                raise RuntimeError(f"the fingertip penetrates the scene at every height above {xy} m")
             distance, where = self._separation_m(xy, height, search_m)
         for _ in range(6):
             if distance <= tolerance:
@@ -305,6 +310,8 @@ class Finger:
         while self._separation_m(xy, lower, search_m)[0] > 0.0:
             upper, step = lower, 2.0 * step
             lower = upper - step
+            if lower < -0.05:
+                raise RuntimeError(f"no surface under the fingertip at {xy} m (is the table under the workspace?)")
         while upper - lower > tolerance:
             middle = 0.5 * (upper + lower)
             if self._separation_m(xy, middle, search_m)[0] > 0.0:

@@ -64,28 +64,31 @@ class Simulation:
 
     Args:
         gui: open the pybullet GUI instead of a headless DIRECT client.
-        table_half_extent_m: half side of the square table top, centred at ``table_centre_m``.
+        visuals: give the object visual shapes (needed to render; off saves memory).
+        table_half_extents_m: half sides (x, y) of the table top [m], centred at ``table_centre_xy_m``.
         table_centre_xy_m: (x, y) of the table centre [m].
     """
 
     def __init__(
-        self, *, gui: bool = False, table_half_extent_m: float = 0.15, table_centre_xy_m=(0.065, 0.05)
+        self,
+        *,
+        gui: bool = False,
+        visuals: bool = True,
+        table_half_extents_m: tuple[float, float] = (0.15, 0.15),
+        table_centre_xy_m: tuple[float, float] = (0.065, 0.05),
     ) -> None:
         mode = pybullet.GUI if gui else pybullet.DIRECT
         with _quiet_stdout():
             self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
         self._client.setGravity(0.0, 0.0, -9.81)
+        self._visuals = visuals or gui
         self._bodies: dict[str, int] = {}
         self._markers: list[int] = []
-        self._marker_shape: int | None = None
         thickness_m = 0.01
-        table_shape = self._client.createCollisionShape(
-            pybullet.GEOM_BOX, halfExtents=[table_half_extent_m, table_half_extent_m, thickness_m]
-        )
+        half_extents = [table_half_extents_m[0], table_half_extents_m[1], thickness_m]
+        table_shape = self._client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half_extents)
         table_visual = self._client.createVisualShape(
-            pybullet.GEOM_BOX,
-            halfExtents=[table_half_extent_m, table_half_extent_m, thickness_m],
-            rgbaColor=[0.85, 0.82, 0.75, 1.0],
+            pybullet.GEOM_BOX, halfExtents=half_extents, rgbaColor=[0.85, 0.82, 0.75, 1.0]
         )
         self._bodies[TABLE_NAME] = self._client.createMultiBody(
             0.0, table_shape, table_visual, basePosition=[table_centre_xy_m[0], table_centre_xy_m[1], -thickness_m]
@@ -115,7 +118,11 @@ class Simulation:
         collision = client.createCollisionShape(
             pybullet.GEOM_MESH, vertices=vertices, indices=indices, flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH
         )
-        visual = client.createVisualShape(pybullet.GEOM_MESH, vertices=vertices, indices=indices, rgbaColor=list(rgba))
+        visual = -1
+        if self._visuals:
+            visual = client.createVisualShape(
+                pybullet.GEOM_MESH, vertices=vertices, indices=indices, rgbaColor=list(rgba)
+            )
         if collision < 0:
             raise ValueError("pybullet could not build a collision shape from the object mesh")
         self._bodies[OBJECT_NAME] = client.createMultiBody(0.0, collision, visual, basePosition=[0.0, 0.0, 0.0])

@@ -120,3 +120,12 @@ def test_cli_benchmark_writes_summary_and_plots(tmp_path, capsys):
 def test_cli_rejects_bad_specs_with_a_clear_message(argv, message):
     with pytest.raises(SystemExit, match=message):
         cli.main(argv)
+
+
+def test_resume_never_reuses_runs_made_with_other_settings(tmp_path):
+    run_benchmark(plan(["arch"], ["random"], runs=1, contacts=3, base_seed=0), tmp_path, jobs=1)
+    counts = run_benchmark(plan(["arch"], ["random"], runs=1, contacts=5, base_seed=0), tmp_path, jobs=1)
+    assert counts == {"skipped": 0, "done": 1, "failed": 0}
+    counts = run_benchmark(plan(["arch"], ["random"], runs=1, contacts=5, base_seed=9), tmp_path, jobs=1)
+    assert counts["done"] == 1
+    assert len(_rows(tmp_path / "results.csv")) == 5
