@@ -17,11 +17,11 @@ def run_and_show(agent_spec: str, object_spec: str, contacts: int, seed: int, vi
 
     env = TactileExploreEnv(object=object_spec, max_contacts=contacts, render_mode="rgb_array" if video else None,
                             image_size_px=320)  # fmt: skip
-    agent = make_agent(agent_spec, env, seed)
-    observation, info = env.reset(seed=seed)
-    agent.reset()
     frames, rows = [], []
     try:
+        agent = make_agent(agent_spec, env, seed)
+        observation, info = env.reset(seed=seed)
+        agent.reset()
         for step in range(1, contacts + 1):
             action, _ = agent.predict(observation)
             if video and (step % frame_every == 0 or step == 1):

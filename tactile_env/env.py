@@ -40,7 +40,8 @@ class TactileExploreEnv(gym.Env):
 
     ## Observation Space
     A Dict with fixed shapes (see :mod:`tactile_env.observation`): ``contacts``
-    (max_contacts, 3) in [-1, 1], ``contact_mask`` (max_contacts,), ``maps`` uint8
+    (3 * max_contacts,) in [-1, 1], the (max_contacts, 3) table flattened row by row,
+    ``contact_mask`` (max_contacts,), ``maps`` uint8
     (2, 80, 80) holding the current reconstruction and where the finger has sampled, and
     ``budget_left`` (1,). It suits stable-baselines3's ``MultiInputPolicy``.
 
@@ -303,9 +304,16 @@ class TactileExploreEnv(gym.Env):
         else:
             mesh = self._base_mesh
         if self.random_pose:
-            yaw_rad = float(self.np_random.uniform(-np.pi, np.pi))
-            offset_m = self.np_random.uniform(-self.pose_offset_m, self.pose_offset_m, size=2)
-            mesh = _posed(mesh, yaw_rad, offset_m, self.workspace)
+            # Redraw poses whose turned footprint leaves the workspace: the reconstruction's
+            # prior (table height at the border) needs the object inside it.
+            for _ in range(100):
+                yaw_rad = float(self.np_random.uniform(-np.pi, np.pi))
+                offset_m = self.np_random.uniform(-self.pose_offset_m, self.pose_offset_m, size=2)
+                candidate = _posed(mesh, yaw_rad, offset_m, self.workspace)
+                footprint = candidate.vertices_m[:, :2]
+                if np.all(footprint >= self.workspace.low_xy_m) and np.all(footprint <= self.workspace.high_xy_m):
+                    return candidate
+            raise ValueError(f"object {mesh.name!r} does not fit in the workspace when turned; use random_pose=False")
         return mesh
 
     def _observe(self, result: TapResult) -> tuple[np.ndarray, np.ndarray]:

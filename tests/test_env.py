@@ -263,8 +263,12 @@ def test_creating_and_closing_200_envs_leaves_memory_flat_and_no_client_connecte
     clients = []
 
     def cycle(n):
-        for _ in range(n):
-            env = TactileExploreEnv(max_contacts=2)
+        for k in range(n):
+            # Each env loads an object and taps once, alternating objects, so the meshes and
+            # scans that an env holds are part of what must be freed.
+            env = TactileExploreEnv(object=("arch", "block")[k % 2], max_contacts=2)
+            env.reset(seed=k)
+            env.step(np.zeros(2, dtype=np.float32))
             clients.append(env._simulation.client_id)
             env.close()
         gc.collect()

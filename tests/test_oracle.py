@@ -39,5 +39,7 @@ def test_oracle_decisions_leave_the_env_unchanged():
 
 
 def test_oracle_needs_the_env():
+    env = TactileExploreEnv(max_contacts=2)
     with pytest.raises(TypeError, match="env"):
-        agents.make("oracle", TactileExploreEnv(max_contacts=2).workspace)
+        agents.make("oracle", env.workspace)
+    env.close()
