@@ -25,6 +25,7 @@ class Curves:
     contacts_xy: dict[tuple[str, str], list[np.ndarray]]
     objects: list[str]
     agents: list[str]
+    run_ids: dict[tuple[str, str], np.ndarray]
 
 
 def load_curves(results_csv: Path) -> Curves:
@@ -39,10 +40,12 @@ def load_curves(results_csv: Path) -> Curves:
                 objects.append(row["object"])
             if row["agent"] not in agents:
                 agents.append(row["agent"])
-    grouped: dict[str, dict[tuple[str, str], list]] = {k: defaultdict(list) for k in ("rmse", "on", "time", "ms", "xy")}
+    grouped: dict[str, dict[tuple[str, str], list]] = {
+        k: defaultdict(list) for k in ("rmse", "on", "time", "ms", "xy", "run")
+    }
     lengths = {len(rows) for rows in runs.values()}
     contacts = max(lengths) if lengths else 0
-    for (obj, agent, _), rows in sorted(runs.items()):
+    for (obj, agent, run), rows in sorted(runs.items()):
         if len(rows) != contacts:
             continue
         rows.sort(key=lambda r: int(r["step"]))
@@ -52,20 +55,29 @@ def load_curves(results_csv: Path) -> Curves:
         grouped["time"][(obj, agent)].append(np.cumsum([float(r["robot_time_s"]) for r in rows]))
         grouped["ms"][(obj, agent)].append([float(r["decision_ms"]) for r in rows])
         grouped["xy"][(obj, agent)].append(np.array([[float(r["x"]), float(r["y"])] for r in rows]))
+        grouped["run"][(obj, agent)].append(run)
     as_arrays = {name: {k: np.array(v) for k, v in values.items()} for name, values in grouped.items() if name != "xy"}
     return Curves(
         rmse_mm=as_arrays["rmse"], on_object=as_arrays["on"], total_time_s=as_arrays["time"],
         decision_ms=as_arrays["ms"], contacts_xy=dict(grouped["xy"]), objects=objects, agents=agents,
+        run_ids=as_arrays["run"],
     )  # fmt: skip
 
 
 def average_curves(curves: Curves, agent: str) -> np.ndarray | None:
-    """Per run index, the RMSE curve averaged over objects: (n_runs, contacts + 1), runs present on all objects."""
-    per_object = [curves.rmse_mm.get((obj, agent)) for obj in curves.objects]
-    if any(c is None for c in per_object):
+    """Per run index, the RMSE curve averaged over objects: (n_runs, contacts + 1).
+
+    Only run indices finished on every object enter, matched by index (so by seed).
+    """
+    keys = [(obj, agent) for obj in curves.objects]
+    if any(key not in curves.rmse_mm for key in keys):
         return None
-    n_runs = min(len(c) for c in per_object)
-    return np.mean([c[:n_runs] for c in per_object], axis=0)
+    common = set.intersection(*(set(curves.run_ids[key].tolist()) for key in keys))
+    if not common:
+        return None
+    chosen = sorted(common)
+    per_object = [curves.rmse_mm[key][np.searchsorted(curves.run_ids[key], chosen)] for key in keys]
+    return np.mean(per_object, axis=0)
 
 
 def _first_reaching(curve: np.ndarray, target_mm: float) -> int | None:
