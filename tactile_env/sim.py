@@ -12,9 +12,11 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
+import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -42,6 +44,7 @@ with _quiet_stdout():
 
 RAY_BATCH_SIZE = 16_000  # pybullet returns at most 16383 hits per rayTestBatch call
 TABLE_NAME = "table"
+MESHES_PER_SERVER = 32  # object meshes one physics server loads before it is replaced (to free them)
 OBJECT_NAME = "object"
 
 
@@ -77,22 +80,37 @@ class Simulation:
         table_half_extents_m: tuple[float, float] = (0.15, 0.15),
         table_centre_xy_m: tuple[float, float] = (0.065, 0.05),
     ) -> None:
-        mode = pybullet.GUI if gui else pybullet.DIRECT
-        with _quiet_stdout():
-            self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(connection_mode=mode)
-        self._client.setGravity(0.0, 0.0, -9.81)
+        self._mode = pybullet.GUI if gui else pybullet.DIRECT
         self._visuals = visuals or gui
+        self._table = (table_half_extents_m, table_centre_xy_m)
         self._bodies: dict[str, int] = {}
         self._markers: list[int] = []
+        self._finger_mesh: tuple | None = None
+        self._client: bullet_client.BulletClient | None = None
+        self._meshes_loaded = 0
+        self._mesh_dir = tempfile.TemporaryDirectory(prefix="tactile_env_meshes_")
+        self._connect()
+
+    def _connect(self) -> None:
+        """A fresh physics server with the table (and the finger, if there was one)."""
+        with _quiet_stdout():
+            self._client = bullet_client.BulletClient(connection_mode=self._mode)
+        self._client.setGravity(0.0, 0.0, -9.81)
+        self._bodies.clear()
+        self._markers.clear()
+        self._meshes_loaded = 0
+        (half_x, half_y), (centre_x, centre_y) = self._table
         thickness_m = 0.01
-        half_extents = [table_half_extents_m[0], table_half_extents_m[1], thickness_m]
+        half_extents = [half_x, half_y, thickness_m]
         table_shape = self._client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half_extents)
         table_visual = self._client.createVisualShape(
             pybullet.GEOM_BOX, halfExtents=half_extents, rgbaColor=[0.85, 0.82, 0.75, 1.0]
         )
         self._bodies[TABLE_NAME] = self._client.createMultiBody(
-            0.0, table_shape, table_visual, basePosition=[table_centre_xy_m[0], table_centre_xy_m[1], -thickness_m]
+            0.0, table_shape, table_visual, basePosition=[centre_x, centre_y, -thickness_m]
         )
+        if self._finger_mesh is not None:
+            self.set_finger(*self._finger_mesh)
 
     @property
     def client_id(self) -> int:
@@ -113,16 +131,23 @@ class Simulation:
         client = self._connected()
         if OBJECT_NAME in self._bodies:
             client.removeBody(self._bodies.pop(OBJECT_NAME))
-        vertices = np.asarray(vertices_m, dtype=float).tolist()
-        indices = np.asarray(faces, dtype=np.int64).ravel().tolist()
+        if self._meshes_loaded >= MESHES_PER_SERVER:
+            # pybullet frees a mesh shape only with its physics server (removeBody keeps it), so a
+            # scene that changes object at every reset would grow without bound: start afresh.
+            client.disconnect()
+            self._connect()
+            client = self._connected()
+        self._meshes_loaded += 1
+        # The mesh goes through an OBJ file: pybullet keeps references to the Python lists that
+        # createCollisionShape(vertices=...) is given, which would leak them at every object.
+        path = Path(self._mesh_dir.name) / f"object_{self._meshes_loaded}.obj"
+        _write_obj(path, np.asarray(vertices_m, dtype=float), np.asarray(faces, dtype=np.int64))
         collision = client.createCollisionShape(
-            pybullet.GEOM_MESH, vertices=vertices, indices=indices, flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH
+            pybullet.GEOM_MESH, fileName=str(path), flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH
         )
         visual = -1
         if self._visuals:
-            visual = client.createVisualShape(
-                pybullet.GEOM_MESH, vertices=vertices, indices=indices, rgbaColor=list(rgba)
-            )
+            visual = client.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), rgbaColor=list(rgba))
         if collision < 0:
             raise ValueError("pybullet could not build a collision shape from the object mesh")
         self._bodies[OBJECT_NAME] = client.createMultiBody(0.0, collision, visual, basePosition=[0.0, 0.0, 0.0])
@@ -135,6 +160,7 @@ class Simulation:
         ``hull_faces`` (k, 3) triangulates that hull for drawing.
         """
         client = self._connected()
+        self._finger_mesh = (hull_vertices_m, hull_faces, rgba)
         vertices = np.asarray(hull_vertices_m, dtype=float).tolist()
         collision = client.createCollisionShape(pybullet.GEOM_MESH, vertices=vertices)
         visual = client.createVisualShape(
@@ -236,3 +262,11 @@ class Simulation:
             if self._client.isConnected():
                 self._client.disconnect()
             self._client = None
+            self._mesh_dir.cleanup()
+
+
+def _write_obj(path: Path, vertices_m: np.ndarray, faces: np.ndarray) -> None:
+    """A Wavefront OBJ file of a triangle mesh (vertices (n, 3) [m], faces (k, 3), 0-based)."""
+    lines = [f"v {x:.10f} {y:.10f} {z:.10f}" for x, y, z in vertices_m]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    path.write_text("\n".join(lines) + "\n")
