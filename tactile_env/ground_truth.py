@@ -47,6 +47,11 @@ class GroundTruth:
     surface_m: np.ndarray
     spacing_m: float
 
+    def __post_init__(self) -> None:
+        # One scan is shared by every env of the process through the cache: nobody may change it.
+        for array in (self.grid_contacts_m, self.grid_on_object, self.surface_m):
+            array.flags.writeable = False
+
 
 def default_cache_dir() -> Path:
     """Where ground truths are stored between processes."""
