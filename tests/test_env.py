@@ -279,3 +279,24 @@ def test_creating_and_closing_200_envs_leaves_memory_flat_and_no_client_connecte
     growth_mb = _rss_mb() - start_mb
     assert growth_mb < 30.0, f"memory grew by {growth_mb:.1f} MB over 180 envs"
     assert not any(pybullet.isConnected(physicsClientId=c) for c in clients)
+
+
+def test_changing_the_object_at_every_reset_leaves_memory_flat():
+    from tactile_env.objects import make_object
+    from tactile_env.sim import Simulation
+
+    workspace = tactile_env.Workspace()
+    meshes = [make_object(f"random:{k}", workspace) for k in range(3)]
+    simulation = Simulation(visuals=False)
+
+    def load(n):
+        for k in range(n):
+            simulation.set_object(meshes[k % 3].vertices_m, meshes[k % 3].faces)
+
+    load(70)  # warm-up: allocator arenas, a first server replacement
+    start_mb = _rss_mb()
+    load(320)
+    growth_mb = _rss_mb() - start_mb
+    simulation.close()
+    # Before the fix this grew by about 0.4 MB per change, 120 MB here.
+    assert growth_mb < 15.0, f"memory grew by {growth_mb:.1f} MB over 320 object changes"
