@@ -14,17 +14,12 @@ PAPER_OBJECTS = "all"
 
 def parse_objects(spec: str) -> list[str]:
     """Comma-separated object specs; ``all`` expands to the six paper objects."""
-    from tactile_env.objects import OBJECT_NAMES
+    from tactile_env.objects import resolve_object_names
 
-    objects: list[str] = []
-    for item in (s.strip() for s in spec.split(",")):
-        if not item:
-            continue
-        objects.extend(OBJECT_NAMES if item == "all" else [item])
-    if not objects:
-        raise SystemExit(
-            f"--objects must name an object (a built-in name, 'all', a mesh path or random:SEED), got {spec!r}"
-        )
+    try:
+        objects = resolve_object_names(spec)
+    except ValueError as error:
+        raise SystemExit(f"--objects: {error}") from error
     if "random" in objects or "random-test" in objects:
         raise SystemExit("a benchmark needs fixed objects: use random:SEED or random-test:SEED, not the whole family")
     return objects
