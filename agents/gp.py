@@ -261,20 +261,27 @@ class HoldoutCV:
         targets: Sequence[np.ndarray],
         losses: Sequence[ValidationLoss],
         rng: np.random.Generator,
+        n_prior: int = 0,
     ) -> list[tuple[KernelEigen, float]]:
         """The chosen (decomposition at l, rho) for each target (n, n_out_t) under its loss.
 
         All targets share the splits and the one decomposition per length scale; the
         decomposition returned is that of all of ``x_m``, ready for the final refit.
+
+        The first ``n_prior`` rows are prior sites (the table border, see
+        :class:`agents.gpr.GPAgentBase`): they are in the training part of every split but never
+        validated, so the model is chosen by how well it predicts contacts, and the splits, hence
+        the draws from ``rng``, are those of the contacts alone.
         """
-        if len(x_m) < self.min_contacts:
+        n_contacts = len(x_m) - n_prior
+        if n_contacts < self.min_contacts:
             eigen = KernelEigen.of(x_m, self.fallback_length_scale_m)
             return [(eigen, self.fallback_noise_ratio)] * len(targets)
         stacked = np.concatenate(targets, axis=1)
         bounds = np.cumsum([0] + [t.shape[1] for t in targets])
         ratios = np.asarray(self.noise_ratios, dtype=float)
         eigens = [KernelEigen.of(x_m, length_scale) for length_scale in self.length_scales_m]
-        val = np.stack(holdout_splits(len(x_m), self.n_splits, self.validation_fraction, rng))
+        val = n_prior + np.stack(holdout_splits(n_contacts, self.n_splits, self.validation_fraction, rng))
         # (n_l, n_splits, n_rho, n_val, n_out) predictions against (1, n_splits, 1, n_val, n_out) targets
         predictions = np.stack([eigen.holdout_predictions(stacked, ratios, val) for eigen in eigens])
         held_out = stacked[val][None, :, None]

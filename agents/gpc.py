@@ -170,6 +170,7 @@ class GPCAgent(GPAgentBase):
 
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "paper": {},
+        "no_border_prior": {"border_prior": False},
         "authors_code": {
             "alpha": 0.025,
             "band_schedule": ((15, 1), (30, 3), (45, 6), (60, 9), (75, 12)),
@@ -194,6 +195,7 @@ class GPCAgent(GPAgentBase):
         n_random_initial: int = 2,
         model_selection: HoldoutCV = DEFAULT_MODEL_SELECTION,
         blas_threads: int | None = 1,
+        border_prior: bool = True,
     ) -> None:
         super().__init__(
             workspace,
@@ -201,6 +203,7 @@ class GPCAgent(GPAgentBase):
             n_random_initial=n_random_initial,
             model_selection=model_selection,
             blas_threads=blas_threads,
+            border_prior=border_prior,
         )
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"GPCAgent.alpha must lie in [0, 1], got {alpha!r}")
@@ -243,25 +246,26 @@ class GPCAgent(GPAgentBase):
 
     def _model_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         n_contacts = len(contacts_m)
-        x_m, z_m = contacts_m[:, :2], contacts_m[:, 2:]
+        # the border prior's table-height sites are labelled like contacts (the authors bin them too)
+        x_m, z_m, n_prior = self._training_data(contacts_m)
         labels = band_labels(z_m[:, 0], self.n_classes(n_contacts))  # Algorithm 1, lines 1-2
         self.classes_, class_index = np.unique(labels, return_inverse=True)
         n, axes_m = self.workspace.query_grid_n, self.workspace.query_axes_m
         if len(self.classes_) >= 2:
             codes = np.where(class_index[:, None] == np.arange(len(self.classes_)), 1.0, -1.0)  # section III-B.2
             (eigen_c, ratio_c), (eigen_r, ratio_r) = self.model_selection.select(
-                x_m, [codes, z_m], [CLASS_LOSSES[self.class_loss], squared_loss], rng
+                x_m, [codes, z_m], [CLASS_LOSSES[self.class_loss], squared_loss], rng, n_prior
             )
             self.classifier_ = GPFit.fit(eigen_c, codes, ratio_c)
             scores = self.classifier_.grid_mean(axes_m)  # eq. (1), (m, n_classes)
             confidence = CONFIDENCES[self.confidence](scores)  # Algorithm 1, line 3
             predicted = self.classes_[np.argmax(scores, axis=1)]  # eq. (4)
         else:
-            [(eigen_r, ratio_r)] = self.model_selection.select(x_m, [z_m], [squared_loss], rng)
+            [(eigen_r, ratio_r)] = self.model_selection.select(x_m, [z_m], [squared_loss], rng, n_prior)
             self.classifier_ = None
             confidence = np.zeros(n * n)
             predicted = np.full(n * n, -1)
-        self.gp_ = GPFit.fit(eigen_r, z_m, ratio_r, signal_variance_m2(z_m))
+        self.gp_ = GPFit.fit(eigen_r, z_m, ratio_r, signal_variance_m2(contacts_m[:, 2]))
         variance = self.gp_.grid_variance(axes_m)  # eq. (2)
         exploration = 1.0 - _normalised(variance)  # Algorithm 1, line 4
         score = (1.0 - self.alpha) * confidence + self.alpha * exploration  # Algorithm 1, line 5

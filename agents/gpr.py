@@ -9,8 +9,8 @@ from __future__ import annotations
 import abc
 import contextlib
 import functools
-from collections.abc import Iterator
-from typing import ClassVar
+from collections.abc import Iterator, Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 from threadpoolctl import ThreadpoolController
@@ -23,7 +23,14 @@ from agents.gp import (
     signal_variance_m2,
     squared_loss,
 )
+from tactile_env.reconstruction import padding_points
 from tactile_env.workspace import Workspace
+
+#: Table-height prior sites per side of the border rectangle given to the GPs: 19 per side, 76 in
+#: all, about 7 mm (x) and 5.5 mm (y) apart, within the smallest length scale searched but one
+#: (:data:`agents.gp.DEFAULT_LENGTH_SCALES_M`), so the prior covers the whole border and not
+#: only the 16 points the reconstruction needs for its convex hull.
+GP_PRIOR_SITES_PER_SIDE = 19
 
 
 @functools.cache
@@ -52,6 +59,18 @@ class GPAgentBase(Agent):
             default 1 suits the small matrices (n <= a few hundred): threads gain little there, and
             when the cores are busy (two benchmark workers, say) OpenBLAS' threaded ``eigh`` of a
             150 x 150 matrix was measured 40 times slower than the single-threaded one.
+        border_prior: add table-height (z = 0) sites on the rectangle 5 mm outside the workspace
+            to the GPs' training data (default True). The env's reconstruction is padded with
+            table-height sites on that same rectangle
+            (:func:`tactile_env.reconstruction.padding_points`, the one definition), so without
+            them the GPs know less than the reconstruction: their variance is largest on the
+            border, which the reconstruction already takes for table, and GP regression then
+            spends about half of its contacts there. The authors' code does the same:
+            ``addPaddingPoints.m`` (MATLAB, ``@surfaceModelRandom``) adds 4 * nPoints - 4 border
+            points at the reference surface's lowest z to the training data of the GPs, and
+            ``padBoundingBox`` in the C++ code likewise. Here they come
+            :data:`GP_PRIOR_SITES_PER_SIDE` per side; they are never held out in the model
+            selection. ``False`` gives the agents of the first version (contacts only).
     """
 
     def __init__(
@@ -62,9 +81,12 @@ class GPAgentBase(Agent):
         n_random_initial: int = 2,
         model_selection: HoldoutCV = DEFAULT_MODEL_SELECTION,
         blas_threads: int | None = 1,
+        border_prior: bool = True,
     ) -> None:
         super().__init__(workspace, seed=seed)
         owner = type(self).__name__
+        if not isinstance(border_prior, bool | np.bool_):
+            raise ValueError(f"{owner}.border_prior must be True or False, got {border_prior!r}")
         check_integer(f"{owner}.n_random_initial", n_random_initial, 1)
         if not isinstance(model_selection, HoldoutCV):
             raise ValueError(f"{owner}.model_selection must be an agents.gp.HoldoutCV, got {model_selection!r}")
@@ -73,6 +95,19 @@ class GPAgentBase(Agent):
         self.n_random_initial = n_random_initial
         self.model_selection = model_selection
         self.blas_threads = blas_threads
+        self.border_prior = bool(border_prior)
+
+    def _training_data(self, contacts_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """The GPs' inputs (n_prior + n, 2) [m], heights (n_prior + n, 1) [m] and n_prior.
+
+        The prior sites come first, at table height, when ``border_prior`` is on.
+        """
+        if not self.border_prior:
+            return contacts_m[:, :2], contacts_m[:, 2:], 0
+        prior_xy_m = padding_points(self.workspace.low_xy_m, self.workspace.high_xy_m, per_side=GP_PRIOR_SITES_PER_SIDE)
+        x_m = np.vstack([prior_xy_m, contacts_m[:, :2]])
+        z_m = np.vstack([np.zeros((len(prior_xy_m), 1)), contacts_m[:, 2:]])
+        return x_m, z_m, len(prior_xy_m)
 
     def _next_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         if len(contacts_m) < self.n_random_initial:
@@ -97,11 +132,18 @@ class GPRAgent(GPAgentBase):
 
     Arguments: those of :class:`GPAgentBase`.
 
+    Presets: ``"paper"`` (the defaults) and ``"no_border_prior"`` (``border_prior=False``, the
+    ablation: the GP sees the contacts only).
+
     Attributes set by decisions:
         gp_: the fitted :class:`agents.gp.GPFit` of the last decision (z in metres).
         last_maps_: ``"variance"`` [m^2] and ``"mean"`` [m] on the query grid.
     """
 
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "paper": {},
+        "no_border_prior": {"border_prior": False},
+    }
     score_map: ClassVar[str | None] = "variance"
 
     def __init__(
@@ -112,6 +154,7 @@ class GPRAgent(GPAgentBase):
         n_random_initial: int = 2,
         model_selection: HoldoutCV = DEFAULT_MODEL_SELECTION,
         blas_threads: int | None = 1,
+        border_prior: bool = True,
     ) -> None:
         super().__init__(
             workspace,
@@ -119,12 +162,14 @@ class GPRAgent(GPAgentBase):
             n_random_initial=n_random_initial,
             model_selection=model_selection,
             blas_threads=blas_threads,
+            border_prior=border_prior,
         )
 
     def _model_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        x_m, z_m = contacts_m[:, :2], contacts_m[:, 2:]
-        [(eigen, noise_ratio)] = self.model_selection.select(x_m, [z_m], [squared_loss], rng)
-        self.gp_ = GPFit.fit(eigen, z_m, noise_ratio, signal_variance_m2(z_m))
+        x_m, z_m, n_prior = self._training_data(contacts_m)
+        [(eigen, noise_ratio)] = self.model_selection.select(x_m, [z_m], [squared_loss], rng, n_prior)
+        # sigma^2 from the contacts: the prior sites add no information on the object's heights
+        self.gp_ = GPFit.fit(eigen, z_m, noise_ratio, signal_variance_m2(contacts_m[:, 2]))
         axes_m = self.workspace.query_axes_m
         variance = self.gp_.grid_variance(axes_m)  # eq. (2)
         n = self.workspace.query_grid_n
