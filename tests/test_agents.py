@@ -183,7 +183,11 @@ def test_gpr_picks_the_point_of_largest_variance() -> None:
     kernel = ConstantKernel(gp.signal_variance, "fixed") * RBF(gp.length_scale_m, "fixed")
     reference = GaussianProcessRegressor(kernel, alpha=gp.noise_variance, optimizer=None)
     decoded = decode_contacts(obs, WORKSPACE)
-    mean, std = reference.fit(decoded[:, :2], decoded[:, 2]).predict(WORKSPACE.query_xy_m, return_std=True)
+    # the GP's data: the border prior's table-height sites, then the contacts
+    n_prior = len(gp.eigen.x_m) - len(decoded)
+    np.testing.assert_array_equal(gp.eigen.x_m[n_prior:], decoded[:, :2])
+    heights = np.concatenate([np.zeros(n_prior), decoded[:, 2]])
+    mean, std = reference.fit(gp.eigen.x_m, heights).predict(WORKSPACE.query_xy_m, return_std=True)
     variance = std**2
     n = WORKSPACE.query_grid_n
     np.testing.assert_allclose(
