@@ -34,7 +34,7 @@ return at ``move_speed_m_s``, and every extension and retraction at ``tap_speed_
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -43,6 +43,10 @@ from tactile_env.sim import OBJECT_NAME, ContactPoint, Simulation
 from tactile_env.workspace import Workspace
 
 TAXEL_MAX = 250.0
+#: How a contact's position is reported (:meth:`TapResult.reported_m`): "surface", the point of
+#: the surface the pad touched (what the simulator knows exactly), or "fingertip", where the
+#: fingertip frame is at detection (what a robot's forward kinematics give).
+CONTACT_REPORTS: tuple[str, ...] = ("surface", "fingertip")
 N_TAXELS = 12
 _SURFACE_CACHE: dict[tuple, tuple[float, np.ndarray]] = {}
 _SURFACE_CACHE_LIMIT = 64  # about 0.6 MB each; matches the ground-truth cache
@@ -144,7 +148,11 @@ class TapResult:
         robot_time_s: robot time spent from the previous waypoint to this contact [s].
         taxels: the 12 taxel values at detection, 0..250.
         force_n: the force estimated from the taxels at detection [N].
-        press_m: how deep the pad pressed into the surface at detection [m].
+        fingertip_m: where the fingertip frame's origin (the undeformed pad's lowest point) is at
+            detection, (x, y, z) world frame [m]: the waypoint's (x, y) and the height the finger
+            stopped at. It is what the robot's forward kinematics report (the authors' code takes
+            ``Finger::getPositionCorrected``), not the point of the surface that was touched:
+            beside a wall it lies several mm from the contact.
     """
 
     contact_m: np.ndarray
@@ -153,8 +161,13 @@ class TapResult:
     robot_time_s: float
     taxels: np.ndarray
     force_n: float
-    press_m: float
-    finger_height_m: float = field(default=0.0)
+    fingertip_m: np.ndarray
+
+    def reported_m(self, contact_report: str) -> np.ndarray:
+        """The contact position as the agent is told it, (x, y, z) [m]: see :data:`CONTACT_REPORTS`."""
+        if contact_report not in CONTACT_REPORTS:
+            raise ValueError(f"contact_report must be one of {list(CONTACT_REPORTS)}, got {contact_report!r}")
+        return self.contact_m if contact_report == "surface" else self.fingertip_m
 
 
 class Finger:
@@ -276,8 +289,7 @@ class Finger:
             robot_time_s=robot_time_s,
             taxels=taxels,
             force_n=force_n,
-            press_m=press_m,
-            finger_height_m=detection_height_m,
+            fingertip_m=np.array([xy[0], xy[1], detection_height_m]),
         )
 
     def _first_touch_m(self, xy: np.ndarray) -> tuple[float, np.ndarray | None]:
