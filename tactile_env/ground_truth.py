@@ -5,9 +5,35 @@ the natural-neighbour interpolation of those contacts as the ground truth ("the 
 robot can do"). We do the same with the simulated finger: one noise-free tap at every node
 of a ``spacing_m`` grid over the workspace (edges included), then the surface on the 80 x 80
 query grid. The result depends on the object's geometry, the finger, the workspace and the
-spacing; it is cached in memory and on disk under that key, so it is computed once.
+spacing; it is cached in memory and on disk under a hash of those and of
+``GROUND_TRUTH_VERSION``, so it is computed once.
 
-The disk cache lives in ``$TACTILE_ENV_CACHE_DIR`` if set, else ``~/.cache/tactile_env``.
+Guarantees of the cache:
+
+- **In memory**: the 64 most recently used scans of the process (least recently used out first).
+- **On disk**: ``ground_truth_<key>.npz`` in ``$TACTILE_ENV_CACHE_DIR`` if set, else
+  ``~/.cache/tactile_env`` (about 0.1 MB per scan at the default spacing).
+- **A file read from disk is untrusted.** A file that cannot be read (truncated, zeroed, not an
+  .npz, pickled objects: it is loaded with ``allow_pickle=False``), lacks an array, or holds an
+  array of the wrong shape or dtype (``grid_contacts_m`` float64 (n_scan_nodes, 3),
+  ``grid_on_object`` bool (n_scan_nodes,), ``surface_m`` float64 (query_grid_n ** 2,)) or a
+  non-finite value is recomputed and overwritten, with one ``RuntimeWarning`` that names the file
+  and what was wrong. A damaged file never stops an env.
+- **Writes are atomic and safe under concurrency** (``disk_cache.write_atomically``): any number of
+  threads or processes may store the same scan at once.
+- **The folder is bounded**: after each write the least recently used scans are removed until the
+  ``ground_truth_*.npz`` files total at most 1 GB, or ``$TACTILE_ENV_CACHE_MAX_BYTES`` bytes, or
+  the ``cache_max_bytes`` argument of :func:`ground_truth`. A read from disk counts as a use
+  (it refreshes the file's modification time); a scan served from memory does not. The scan just
+  written is never removed.
+- :func:`cache_info` reports the folder, its scan count, total size and limit; :func:`clear_cache`
+  empties it (and the memory cache).
+
+Bump ``GROUND_TRUTH_VERSION`` whenever what would be stored changes (the tapping, the
+simulated geometry, the interpolation) or a stored scan may be wrong: every older file is then
+ignored, because the version enters the key, and being never read again it is evicted first.
+Version 3: scans made after the 32nd mesh of a process could hold an earlier object's geometry
+(a pybullet mesh-cache clash in ``sim.py``).
 """
 
 from __future__ import annotations
@@ -15,20 +41,26 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
+import threading
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
+from tactile_env import disk_cache
+from tactile_env.disk_cache import default_cache_dir
 from tactile_env.finger import Finger
 from tactile_env.reconstruction import natural_neighbour, padding_points
-from tactile_env.workspace import scan_grid_xy_m
+from tactile_env.workspace import Workspace, scan_grid_xy_m
 
-GROUND_TRUTH_VERSION = 2  # bump when the tapping or the interpolation changes what is stored
-_MEMORY_CACHE: dict[str, GroundTruth] = {}
+GROUND_TRUTH_VERSION = 3  # bump when the tapping or the interpolation changes what is stored, or it was wrong
+_FILE_GLOB = "ground_truth_*.npz"
+_MEMORY_CACHE: OrderedDict[str, GroundTruth] = OrderedDict()  # least recently used first
 _MEMORY_CACHE_LIMIT = 64
+_MEMORY_CACHE_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -53,12 +85,6 @@ class GroundTruth:
             array.flags.writeable = False
 
 
-def default_cache_dir() -> Path:
-    """Where ground truths are stored between processes."""
-    configured = os.environ.get("TACTILE_ENV_CACHE_DIR")
-    return Path(configured) if configured else Path.home() / ".cache" / "tactile_env"
-
-
 def cache_key(object_key: str, finger: Finger, spacing_m: float) -> str:
     """A hash of everything the benchmark surface depends on."""
     description = {
@@ -74,7 +100,11 @@ def cache_key(object_key: str, finger: Finger, spacing_m: float) -> str:
 
 
 def ground_truth(
-    finger: Finger, object_key: str, spacing_m: float = 0.0025, cache_dir: Path | None = None
+    finger: Finger,
+    object_key: str,
+    spacing_m: float = 0.0025,
+    cache_dir: Path | None = None,
+    cache_max_bytes: int | None = None,
 ) -> GroundTruth:
     """The benchmark surface of the object now in the finger's scene; from the cache when it is there.
 
@@ -83,19 +113,51 @@ def ground_truth(
         object_key: identifies the object's geometry and pose (``ObjectMesh.cache_key()``).
         spacing_m: scan grid spacing [m] (the paper's 2.5 mm).
         cache_dir: disk cache folder; None for :func:`default_cache_dir`.
+        cache_max_bytes: bound on the disk cache's scans [bytes]; None for
+            ``$TACTILE_ENV_CACHE_MAX_BYTES`` or 1 GB.
+
+    Raises:
+        ValueError, TypeError: ``cache_max_bytes`` or ``$TACTILE_ENV_CACHE_MAX_BYTES`` is not a
+            non-negative integer (checked before any scan, so a bad setting costs nothing).
     """
+    limit_bytes = disk_cache.max_bytes(cache_max_bytes)
     key = cache_key(object_key, finger, spacing_m)
-    if key in _MEMORY_CACHE:
-        return _MEMORY_CACHE[key]
+    with _MEMORY_CACHE_LOCK:
+        truth = _MEMORY_CACHE.get(key)
+        if truth is not None:
+            _MEMORY_CACHE.move_to_end(key)
+            return truth
     path = (cache_dir or default_cache_dir()) / f"ground_truth_{key}.npz"
-    truth = _load(path, spacing_m)
+    truth = _load(path, finger.workspace, spacing_m)
     if truth is None:
         truth = compute_ground_truth(finger, spacing_m)
-        _store(path, truth)
-    if len(_MEMORY_CACHE) >= _MEMORY_CACHE_LIMIT:
-        _MEMORY_CACHE.pop(next(iter(_MEMORY_CACHE)))
-    _MEMORY_CACHE[key] = truth
+        _store(path, truth, limit_bytes)
+    with _MEMORY_CACHE_LOCK:
+        _MEMORY_CACHE[key] = truth
+        _MEMORY_CACHE.move_to_end(key)
+        while len(_MEMORY_CACHE) > _MEMORY_CACHE_LIMIT:
+            _MEMORY_CACHE.popitem(last=False)
     return truth
+
+
+def cache_info(cache_dir: Path | None = None) -> dict[str, object]:
+    """The disk cache of scans: ``{"cache_dir": Path, "n_files": int, "total_bytes": int, "max_bytes": int}``.
+
+    Args:
+        cache_dir: disk cache folder; None for :func:`default_cache_dir`. A missing folder is empty.
+    """
+    return disk_cache.folder_info(cache_dir or default_cache_dir(), _FILE_GLOB, disk_cache.max_bytes())
+
+
+def clear_cache(cache_dir: Path | None = None) -> int:
+    """Remove every stored scan from the disk folder and the process's memory; returns the files removed.
+
+    Args:
+        cache_dir: disk cache folder; None for :func:`default_cache_dir`.
+    """
+    with _MEMORY_CACHE_LOCK:
+        _MEMORY_CACHE.clear()
+    return disk_cache.remove_files(cache_dir or default_cache_dir(), _FILE_GLOB)
 
 
 def compute_ground_truth(finger: Finger, spacing_m: float) -> GroundTruth:
@@ -113,33 +175,72 @@ def compute_ground_truth(finger: Finger, spacing_m: float) -> GroundTruth:
     return GroundTruth(grid_contacts_m=contacts, grid_on_object=on_object, surface_m=surface, spacing_m=spacing_m)
 
 
-def _load(path: Path, spacing_m: float) -> GroundTruth | None:
-    if not path.exists():
-        return None
-    try:
-        with np.load(path) as data:
-            return GroundTruth(
-                grid_contacts_m=data["grid_contacts_m"],
-                grid_on_object=data["grid_on_object"],
-                surface_m=data["surface_m"],
-                spacing_m=spacing_m,
-            )
-    except (OSError, KeyError, ValueError):
-        # A truncated or foreign file: recompute and overwrite it rather than fail.
-        return None
+def _expected_arrays(workspace: Workspace, spacing_m: float) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """The dtype and shape of every array a scan file must hold."""
+    n_scan_nodes = len(scan_grid_xy_m(workspace, spacing_m))
+    return {
+        "grid_contacts_m": (np.dtype(np.float64), (n_scan_nodes, 3)),
+        "grid_on_object": (np.dtype(np.bool_), (n_scan_nodes,)),
+        "surface_m": (np.dtype(np.float64), (workspace.query_grid_n**2,)),
+    }
 
 
-def _store(path: Path, truth: GroundTruth) -> None:
+def _problems(arrays: dict[str, np.ndarray], expected: dict[str, tuple[np.dtype, tuple[int, ...]]]) -> list[str]:
+    """What is wrong with the arrays read from a scan file; empty when they can be used."""
+    problems = []
+    for name, (dtype, shape) in expected.items():
+        array = arrays[name]
+        if array.dtype != dtype:
+            problems.append(f"{name} has dtype {array.dtype}, expected {dtype}")
+        elif array.shape != shape:
+            problems.append(f"{name} has shape {array.shape}, expected {shape}")
+        elif dtype.kind == "f" and not np.isfinite(array).all():
+            problems.append(f"{name} holds {np.count_nonzero(~np.isfinite(array))} non-finite values")
+    return problems
+
+
+def _load(path: Path, workspace: Workspace, spacing_m: float) -> GroundTruth | None:
+    """The scan stored in ``path``; None when there is none, or (with a warning) when it is damaged."""
+    expected = _expected_arrays(workspace, spacing_m)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_suffix(f".{os.getpid()}.tmp.npz")
+        # Opened here, not by np.load, which leaves its own handle open when the zip is damaged.
+        with open(path, "rb") as stream, np.load(stream, allow_pickle=False) as data:
+            missing = [name for name in expected if name not in data.files]
+            arrays = {name: data[name] for name in expected if name in data.files}
+    except FileNotFoundError:
+        return None
+    except Exception as error:
+        # Whatever fails while reading a file from disk (BadZipFile, EOFError, zlib.error, a pickle
+        # refused, a lone .npy) means the file is damaged: recompute it, never crash.
+        problems = [f"it cannot be read as .npz ({type(error).__name__}: {error})"]
+    else:
+        problems = [f"it lacks the arrays {missing}"] if missing else _problems(arrays, expected)
+    if problems:
+        warnings.warn(
+            f"the ground-truth cache file {path} is damaged: {'; '.join(problems)}; recomputing and overwriting it",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return None
+    disk_cache.mark_used(path)
+    return GroundTruth(spacing_m=spacing_m, **arrays)
+
+
+def _store(path: Path, truth: GroundTruth, limit_bytes: int) -> None:
+    """Write the scan to ``path`` atomically, then keep the folder within ``limit_bytes``."""
+
+    def write(stream: BinaryIO) -> None:
         np.savez(
-            temporary,
+            stream,
             grid_contacts_m=truth.grid_contacts_m,
             grid_on_object=truth.grid_on_object,
             surface_m=truth.surface_m,
         )
-        os.replace(temporary, path)  # atomic, so parallel workers never read half a file
+
+    try:
+        disk_cache.write_atomically(path, write)
     except OSError as error:
         # A read-only home still works, only without the disk cache.
         warnings.warn(f"could not write the ground-truth cache {path}: {error}", RuntimeWarning, stacklevel=3)
+        return
+    disk_cache.evict_least_recently_used(path.parent, _FILE_GLOB, limit_bytes, keep=path)
