@@ -39,7 +39,7 @@ from agents.gp import (
     signal_variance_m2,
     squared_loss,
 )
-from agents.gpr import GPAgentBase
+from agents.gpr import GP_PRIOR_SITES_PER_SIDE, GPAgentBase
 from tactile_env.workspace import Workspace
 
 
@@ -101,12 +101,15 @@ def margin_confidence(scores: np.ndarray) -> np.ndarray:
     return _normalised(top_two[:, 1] - top_two[:, 0])
 
 
-def abs_score_confidence(scores: np.ndarray) -> np.ndarray:
-    """The authors' code: "1 - normalised |f| maximised over bands"; (m,) in [0, 1].
+def abs_score_confidence(
+    scores: np.ndarray, bands: np.ndarray | None = None, n_classes: int | None = None
+) -> np.ndarray:
+    """A first reading of the authors' code: 1 - |f| / max |f|, maximised over all bands; (m,) in [0, 1].
 
-    Read as: the uncertainty of band c is u_c = 1 - |f_c| / max_grid |f_c| (1 where the one-vs-rest
-    score f_c crosses zero, i.e. on that band's boundary); the least certain band gives
-    max_c u_c; the confidence is 1 - max_c u_c = min_c |f_c| / max_grid |f_c|.
+    The uncertainty of band c is u_c = 1 - |f_c| / max_grid |f_c| (1 where the one-vs-rest score
+    f_c crosses zero, i.e. on that band's boundary); the least certain band gives max_c u_c; the
+    confidence is 1 - max_c u_c = min_c |f_c| / max_grid |f_c|. ``bands`` and ``n_classes`` are
+    not used. :func:`authors_confidence` is what the released code does.
     """
     magnitude = np.abs(scores)
     peaks = np.max(magnitude, axis=0)
@@ -114,11 +117,76 @@ def abs_score_confidence(scores: np.ndarray) -> np.ndarray:
     return np.min(per_band, axis=1)
 
 
-#: P_c readings by name: class scores (m, n_classes >= 2) -> confidence (m,) in [0, 1], lowest on boundaries.
-CONFIDENCES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-    "margin": margin_confidence,
+def authors_start_band(n_bins: int) -> int:
+    """The lowest band (0-based) whose uncertainty the authors' P_c reads, for their ``nBins``.
+
+    ``updateNBins`` in ``matlab-object-surface-exloration-simulation/@surfaceModelActiveGP/updateModel.m``
+    (commit cfe7520) sets ``startBin`` (1-based) to 2 when nBins becomes 3 and to 3 from nBins 6 on:
+    the table's band, and then the band above it, are left out of P_c.
+    """
+    return 0 if n_bins < 3 else 1 if n_bins < 6 else 2
+
+
+def authors_confidence(scores: np.ndarray, bands: np.ndarray, n_classes: int) -> np.ndarray:
+    """P_c of the authors' MATLAB code, ``getSurfaceUncertainty`` in ``@surfaceModelActiveGP/updateModel.m``.
+
+    Their classifier has nBins = n_classes - 1 one-vs-rest columns, for bands 0 .. nBins - 1; the
+    top band is the row of all -1 codes (``binContacts.m``), with no column. Each column's
+    uncertainty is 1 - min-max-normalised |f_c| over the grid; P_c's uncertainty is the largest of
+    those from ``startBin`` (:func:`authors_start_band`) to nBins; the confidence returned here is
+    1 minus it, so that the argmin of Algorithm 1 is their argmax. Here every band present has a
+    column (``bands``, the band index of each): the top band's and those below ``startBin`` are
+    left out, as in their code (all columns are used if that leaves none).
+    """
+    bands = np.asarray(bands)
+    used = (bands >= authors_start_band(n_classes - 1)) & (bands <= n_classes - 2)
+    if not used.any():
+        used = bands < bands.max()
+    magnitude = np.abs(scores[:, used])
+    low, high = magnitude.min(axis=0), magnitude.max(axis=0)
+    span = high - low
+    normalised = np.divide(magnitude - low, span, out=np.zeros_like(magnitude), where=span > 0.0)
+    return np.min(normalised, axis=1)
+
+
+def _margin(scores: np.ndarray, bands: np.ndarray, n_classes: int) -> np.ndarray:
+    return margin_confidence(scores)
+
+
+#: P_c readings by name: (class scores (m, n_columns >= 2), the band index of each column, the
+#: number of classes) -> confidence (m,) in [0, 1], lowest on boundaries.
+CONFIDENCES: dict[str, Callable[[np.ndarray, np.ndarray, int], np.ndarray]] = {
+    "margin": _margin,
     "abs_score": abs_score_confidence,
+    "authors": authors_confidence,
 }
+
+
+def max_normalised(values: np.ndarray) -> np.ndarray:
+    """values / max(values) (0 where the maximum is 0)."""
+    return _normalised(values)
+
+
+def min_max_normalised(values: np.ndarray) -> np.ndarray:
+    """(values - min) / (max - min) (0 where all are equal): the authors' ``normalise``."""
+    low, span = float(np.min(values)), float(np.ptp(values))
+    return (values - low) / span if span > 0.0 else np.zeros_like(values)
+
+
+#: Scalings of the regression variance into the exploration map, P_r = 1 - scaled variance.
+VARIANCE_SCALINGS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "max": max_normalised,
+    "min_max": min_max_normalised,
+}
+
+
+#: The authors' class count by contact count, as (fewer_than_contacts, n_classes) rows of
+#: :func:`scheduled_band_count`: 2 classes up to 32 contacts, 4 for 33-47, 7 for 48-62, 10 for
+#: 63-77, 13 from 78 on (nBins + 1 for nBins = 1, 3, 6, 9, 12; ``updateNBins`` tests
+#: ``length(contactLocations) > firstBinThreshold * k + (nPoints * 4 - 2)`` with 4 nPoints - 4
+#: padding points in the list and firstBinThreshold = 15, i.e. n > 15 k + 2). Their C++ port
+#: (``src/surfaceModelGPActive.cpp``, ``updateNBins``) counts n > 15 k, two contacts earlier.
+AUTHORS_BAND_SCHEDULE: tuple[tuple[int, int], ...] = ((33, 2), (48, 4), (63, 7), (78, 10), (79, 13))
 
 
 #: Hold-out criteria of the classifier by name (see :mod:`agents.gp`).
@@ -150,15 +218,22 @@ class GPCAgent(GPAgentBase):
         band_schedule: a table of (fewer_than_contacts, n_classes) rows for
             :func:`scheduled_band_count`; replaces the four parameters above when given.
         confidence: the reading of P_c, a key of :data:`CONFIDENCES`.
+        variance_scaling: how P_r scales the variance, a key of :data:`VARIANCE_SCALINGS`: ``"max"``
+            (v / max v) or ``"min_max"`` (the authors' min-max normalisation).
         class_loss: the classifier's hold-out criterion, a key of :data:`CLASS_LOSSES`: ``"squared"``
             (squared loss on the class codes, misclassification rate as tie-break) or ``"error"``
             (the reverse). The paper says only "best validation error"; P_c uses the scores' size,
             which the misclassification rate cannot see (:func:`agents.gp.code_squared_loss`).
-        n_random_initial, model_selection, blas_threads: as in :class:`agents.gpr.GPAgentBase`;
-            classifier and regressor share the hold-out splits.
+        n_random_initial, first_waypoint, model_selection, blas_threads, border_prior,
+            border_prior_sites_per_side: as in :class:`agents.gpr.GPAgentBase`; classifier and
+            regressor share the hold-out splits and the prior sites.
 
-    Presets: ``"paper"`` (the defaults) and ``"authors_code"`` (the authors' released MATLAB
-    code: alpha 0.025, bands ((15, 1), (30, 3), (45, 6), (60, 9), (75, 12)), ``"abs_score"``).
+    Presets: ``"paper"`` (the defaults), ``"no_border_prior"`` (the GPs see the contacts only, as in
+    the first version) and ``"authors_code"`` (the authors' released MATLAB code, each constant
+    cited in :attr:`presets`: alpha 0.025, :data:`AUTHORS_BAND_SCHEDULE`, P_c by
+    :func:`authors_confidence`, min-max scaled variance, the first waypoint at the workspace
+    centre, 316 border prior sites, one hold-out split of 10 %). Their border points lie on the
+    workspace's edge; here they are on the env's prior rectangle, 5 mm outside it.
 
     Attributes set by decisions:
         classifier_: the fitted class-score model (:class:`agents.gp.GPFit`), ``None`` while one class.
@@ -172,9 +247,21 @@ class GPCAgent(GPAgentBase):
         "paper": {},
         "no_border_prior": {"border_prior": False},
         "authors_code": {
+            # matlab-object-surface-exloration-simulation/@surfaceModelActiveGP/ at commit cfe7520, the
+            # version of the paper's runs: surfaceModelActiveGP.m sets lRate = 0.025
             "alpha": 0.025,
-            "band_schedule": ((15, 1), (30, 3), (45, 6), (60, 9), (75, 12)),
-            "confidence": "abs_score",
+            # updateNBins (updateModel.m): nBins = 1, 3, 6, 9, 12 once n > 15 k + 2 real contacts, and
+            # binContacts.m cuts the heights into nBins + 1 bands (the top one without a column)
+            "band_schedule": AUTHORS_BAND_SCHEDULE,
+            "confidence": "authors",  # getSurfaceUncertainty (updateModel.m)
+            "variance_scaling": "min_max",  # getSurfaceUncertaintyGP: normalise(), min-max
+            # surfaceModelRandom.m: the first point is the centre of the object's box, then the model
+            "first_waypoint": "centre",
+            "n_random_initial": 1,
+            # addPaddingPoints.m: 4 nPoints - 4 = 316 border points at table height (nPoints = 80)
+            "border_prior_sites_per_side": 79,
+            # getGPModel (updateModel.m): GURLS hold-out with nholdouts = 1 and hoproportion = 0.1
+            "model_selection": HoldoutCV(n_splits=1, validation_fraction=0.1),
         },
     }
     score_map: ClassVar[str | None] = "score"
@@ -191,19 +278,24 @@ class GPCAgent(GPAgentBase):
         step_every_contacts: int = 10,
         band_schedule: Sequence[tuple[int, int]] | None = None,
         confidence: str = "margin",
+        variance_scaling: str = "max",
         class_loss: str = "squared",
         n_random_initial: int = 2,
+        first_waypoint: str = "random",
         model_selection: HoldoutCV = DEFAULT_MODEL_SELECTION,
         blas_threads: int | None = 1,
         border_prior: bool = True,
+        border_prior_sites_per_side: int = GP_PRIOR_SITES_PER_SIDE,
     ) -> None:
         super().__init__(
             workspace,
             seed=seed,
             n_random_initial=n_random_initial,
+            first_waypoint=first_waypoint,
             model_selection=model_selection,
             blas_threads=blas_threads,
             border_prior=border_prior,
+            border_prior_sites_per_side=border_prior_sites_per_side,
         )
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"GPCAgent.alpha must lie in [0, 1], got {alpha!r}")
@@ -221,6 +313,10 @@ class GPCAgent(GPAgentBase):
                 )
         if confidence not in CONFIDENCES:
             raise ValueError(f"GPCAgent.confidence must be one of {sorted(CONFIDENCES)}, got {confidence!r}")
+        if variance_scaling not in VARIANCE_SCALINGS:
+            raise ValueError(
+                f"GPCAgent.variance_scaling must be one of {sorted(VARIANCE_SCALINGS)}, got {variance_scaling!r}"
+            )
         if class_loss not in CLASS_LOSSES:
             raise ValueError(f"GPCAgent.class_loss must be one of {sorted(CLASS_LOSSES)}, got {class_loss!r}")
         self.alpha = alpha
@@ -230,6 +326,7 @@ class GPCAgent(GPAgentBase):
         self.step_every_contacts = step_every_contacts
         self.band_schedule = band_schedule
         self.confidence = confidence
+        self.variance_scaling = variance_scaling
         self.class_loss = class_loss
 
     def n_classes(self, n_contacts: int) -> int:
@@ -248,7 +345,8 @@ class GPCAgent(GPAgentBase):
         n_contacts = len(contacts_m)
         # the border prior's table-height sites are labelled like contacts (the authors bin them too)
         x_m, z_m, n_prior = self._training_data(contacts_m)
-        labels = band_labels(z_m[:, 0], self.n_classes(n_contacts))  # Algorithm 1, lines 1-2
+        n_classes = self.n_classes(n_contacts)
+        labels = band_labels(z_m[:, 0], n_classes)  # Algorithm 1, lines 1-2
         self.classes_, class_index = np.unique(labels, return_inverse=True)
         n, axes_m = self.workspace.query_grid_n, self.workspace.query_axes_m
         if len(self.classes_) >= 2:
@@ -258,7 +356,7 @@ class GPCAgent(GPAgentBase):
             )
             self.classifier_ = GPFit.fit(eigen_c, codes, ratio_c)
             scores = self.classifier_.grid_mean(axes_m)  # eq. (1), (m, n_classes)
-            confidence = CONFIDENCES[self.confidence](scores)  # Algorithm 1, line 3
+            confidence = CONFIDENCES[self.confidence](scores, self.classes_, n_classes)  # Algorithm 1, line 3
             predicted = self.classes_[np.argmax(scores, axis=1)]  # eq. (4)
         else:
             [(eigen_r, ratio_r)] = self.model_selection.select(x_m, [z_m], [squared_loss], rng, n_prior)
@@ -267,7 +365,7 @@ class GPCAgent(GPAgentBase):
             predicted = np.full(n * n, -1)
         self.gp_ = GPFit.fit(eigen_r, z_m, ratio_r, signal_variance_m2(contacts_m[:, 2]))
         variance = self.gp_.grid_variance(axes_m)  # eq. (2)
-        exploration = 1.0 - _normalised(variance)  # Algorithm 1, line 4
+        exploration = 1.0 - VARIANCE_SCALINGS[self.variance_scaling](variance)  # Algorithm 1, line 4
         score = (1.0 - self.alpha) * confidence + self.alpha * exploration  # Algorithm 1, line 5
         self.last_maps_ = {
             name: values.reshape(n, n)

@@ -32,6 +32,10 @@ from tactile_env.workspace import Workspace
 #: only the 16 points the reconstruction needs for its convex hull.
 GP_PRIOR_SITES_PER_SIDE = 19
 
+#: Where the first of the ``n_random_initial`` waypoints lies: "random" (uniform, as the others)
+#: or "centre" (the workspace centre, as in the authors' code).
+FIRST_WAYPOINTS: tuple[str, ...] = ("random", "centre")
+
 
 @functools.cache
 def _threadpools() -> ThreadpoolController:
@@ -59,6 +63,10 @@ class GPAgentBase(Agent):
             default 1 suits the small matrices (n <= a few hundred): threads gain little there, and
             when the cores are busy (two benchmark workers, say) OpenBLAS' threaded ``eigh`` of a
             150 x 150 matrix was measured 40 times slower than the single-threaded one.
+        first_waypoint: a key of :data:`FIRST_WAYPOINTS`: the first initial waypoint uniform
+            random (default) or at the workspace centre.
+        border_prior_sites_per_side: prior sites per side of the rectangle (default
+            :data:`GP_PRIOR_SITES_PER_SIDE`).
         border_prior: add table-height (z = 0) sites on the rectangle 5 mm outside the workspace
             to the GPs' training data (default True). The env's reconstruction is padded with
             table-height sites on that same rectangle
@@ -82,11 +90,16 @@ class GPAgentBase(Agent):
         model_selection: HoldoutCV = DEFAULT_MODEL_SELECTION,
         blas_threads: int | None = 1,
         border_prior: bool = True,
+        border_prior_sites_per_side: int = GP_PRIOR_SITES_PER_SIDE,
+        first_waypoint: str = "random",
     ) -> None:
         super().__init__(workspace, seed=seed)
         owner = type(self).__name__
         if not isinstance(border_prior, bool | np.bool_):
             raise ValueError(f"{owner}.border_prior must be True or False, got {border_prior!r}")
+        check_integer(f"{owner}.border_prior_sites_per_side", border_prior_sites_per_side, 1)
+        if first_waypoint not in FIRST_WAYPOINTS:
+            raise ValueError(f"{owner}.first_waypoint must be one of {list(FIRST_WAYPOINTS)}, got {first_waypoint!r}")
         check_integer(f"{owner}.n_random_initial", n_random_initial, 1)
         if not isinstance(model_selection, HoldoutCV):
             raise ValueError(f"{owner}.model_selection must be an agents.gp.HoldoutCV, got {model_selection!r}")
@@ -96,6 +109,8 @@ class GPAgentBase(Agent):
         self.model_selection = model_selection
         self.blas_threads = blas_threads
         self.border_prior = bool(border_prior)
+        self.border_prior_sites_per_side = border_prior_sites_per_side
+        self.first_waypoint = first_waypoint
 
     def _training_data(self, contacts_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """The GPs' inputs (n_prior + n, 2) [m], heights (n_prior + n, 1) [m] and n_prior.
@@ -104,7 +119,9 @@ class GPAgentBase(Agent):
         """
         if not self.border_prior:
             return contacts_m[:, :2], contacts_m[:, 2:], 0
-        prior_xy_m = padding_points(self.workspace.low_xy_m, self.workspace.high_xy_m, per_side=GP_PRIOR_SITES_PER_SIDE)
+        prior_xy_m = padding_points(
+            self.workspace.low_xy_m, self.workspace.high_xy_m, per_side=self.border_prior_sites_per_side
+        )
         x_m = np.vstack([prior_xy_m, contacts_m[:, :2]])
         z_m = np.vstack([np.zeros((len(prior_xy_m), 1)), contacts_m[:, 2:]])
         return x_m, z_m, len(prior_xy_m)
@@ -112,6 +129,8 @@ class GPAgentBase(Agent):
     def _next_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         if len(contacts_m) < self.n_random_initial:
             self.last_maps_ = {}
+            if self.first_waypoint == "centre" and len(contacts_m) == 0:
+                return 0.5 * (self.workspace.low_xy_m + self.workspace.high_xy_m)
             return self._uniform_xy_m(rng)
         with blas_threads_limited(self.blas_threads):
             return self._model_xy_m(contacts_m, rng)
@@ -155,6 +174,8 @@ class GPRAgent(GPAgentBase):
         model_selection: HoldoutCV = DEFAULT_MODEL_SELECTION,
         blas_threads: int | None = 1,
         border_prior: bool = True,
+        border_prior_sites_per_side: int = GP_PRIOR_SITES_PER_SIDE,
+        first_waypoint: str = "random",
     ) -> None:
         super().__init__(
             workspace,
@@ -163,6 +184,8 @@ class GPRAgent(GPAgentBase):
             model_selection=model_selection,
             blas_threads=blas_threads,
             border_prior=border_prior,
+            border_prior_sites_per_side=border_prior_sites_per_side,
+            first_waypoint=first_waypoint,
         )
 
     def _model_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
