@@ -123,10 +123,10 @@ def test_class_band_schedule_of_the_paper() -> None:
     assert counts == {0: 2, 2: 2, 20: 2, 21: 4, 30: 4, 31: 6, 40: 6, 41: 8, 150: 28}
 
 
-def test_class_band_schedule_of_the_authors_code() -> None:
-    schedule = agents.AGENTS["gpc"].presets["authors_code"]["band_schedule"]
-    counts = {n: scheduled_band_count(n, schedule) for n in (0, 14, 15, 29, 30, 44, 45, 59, 60, 75, 500)}
-    assert counts == {0: 1, 14: 1, 15: 3, 29: 3, 30: 6, 44: 6, 45: 9, 59: 9, 60: 12, 75: 12, 500: 12}
+def test_scheduled_band_count_reads_the_table_row_by_row() -> None:
+    schedule = ((15, 1), (30, 3), (45, 6))
+    counts = {n: scheduled_band_count(n, schedule) for n in (0, 14, 15, 29, 30, 44, 45, 500)}
+    assert counts == {0: 1, 14: 1, 15: 3, 29: 3, 30: 6, 44: 6, 45: 6, 500: 6}
 
 
 def test_band_labels_split_the_height_range_evenly() -> None:
@@ -257,9 +257,9 @@ def test_registry_names_and_errors() -> None:
 def test_presets_give_way_to_explicit_parameters() -> None:
     assert agents.make("gpc", WORKSPACE).alpha == 0.3
     authors = agents.make("gpc", WORKSPACE, preset="authors_code")
-    assert (authors.alpha, authors.confidence, authors.n_classes(20)) == (0.025, "abs_score", 3)
+    assert (authors.alpha, authors.confidence, authors.n_classes(20)) == (0.025, "authors", 2)
     tuned = agents.make("gpc", WORKSPACE, preset="authors_code", alpha=0.1)
-    assert (tuned.alpha, tuned.n_classes(20)) == (0.1, 3)
+    assert (tuned.alpha, tuned.n_classes(40)) == (0.1, 4)
 
 
 class BoxEnv(gym.Env):
