@@ -62,14 +62,14 @@ def benchmark(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from tactile_bench.plots import plot_contact_locations, plot_rmse_curves
-    from tactile_bench.runner import merge_results, plan, run_benchmark
+    from tactile_bench.runner import merge_results, plan, run_benchmark, run_file_problem
     from tactile_bench.summary import load_curves, markdown_table, write_summary
 
     objects, agent_specs = parse_objects(args.objects), parse_agents(args.agents)
     _check_objects_load(objects)
     out = Path(args.out)
     specs = plan(objects, agent_specs, args.runs, args.contacts, args.seed)
-    done_before = sum((out / "runs" / s.file_name).exists() for s in specs)
+    done_before = sum(run_file_problem(out / "runs" / s.file_name, s) is None for s in specs)
     print(f"{len(specs)} runs ({len(objects)} objects x {len(agent_specs)} agents x {args.runs} runs, "
           f"{args.contacts} contacts); {done_before} already in {out}/runs, skipped", flush=True)  # fmt: skip
     bar = tqdm(total=len(specs) - done_before, unit="run", desc="benchmark", file=sys.stdout)
@@ -81,10 +81,13 @@ def benchmark(args: argparse.Namespace) -> int:
             failures.append(f"{outcome.spec.object}/{outcome.spec.agent}/run {outcome.spec.run}")
             bar.set_postfix(failed=len(failures))
 
+    def waiting(held) -> None:
+        bar.write(f"waiting for {len(held)} run(s) that another benchmark on {out} is doing (runs/*.lock)")
+
     started = time.perf_counter()
     try:
         counts = run_benchmark(
-            specs, out, jobs=args.jobs, backend=args.backend, address=args.address, progress=progress
+            specs, out, jobs=args.jobs, backend=args.backend, address=args.address, progress=progress, on_wait=waiting
         )
     except KeyboardInterrupt:
         bar.close()
@@ -96,7 +99,7 @@ def benchmark(args: argparse.Namespace) -> int:
     print(f"done {counts['done']}, skipped {counts['skipped']}, failed {counts['failed']} in {elapsed:.1f} s")
     if failures:
         print(f"failed runs (tracebacks in {out}/errors.csv): {', '.join(failures)}")
-    curves = load_curves(out / "results.csv")
+    curves = load_curves(out / "results.csv", contacts=args.contacts)
     if not curves.rmse_mm:
         print("no finished runs to summarise")
         return 1
@@ -169,7 +172,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--agents",
         default=DEFAULT_AGENTS,
-        help="comma-separated: random, gpr, gpc, grid, oracle, learned:PATH, gpc:PRESET",
+        help="comma-separated: random, gpr, gpc, grid, oracle, learned:PATH, gpc:PRESET. "
+        "learned:PATH loads a stable-baselines3 zip with pickle: load only files you trust",
     )
     bench.add_argument("--runs", type=_positive, default=10)
     bench.add_argument("--contacts", type=_positive, default=150)

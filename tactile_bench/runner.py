@@ -1,26 +1,53 @@
 """Running (object, agent, run) episodes: one function per run, executed serially, by joblib or by Ray.
 
 Every finished run is written atomically to its own CSV file under ``OUT/runs/``; a re-run
-into the same folder skips the runs whose file exists, so an interrupted benchmark loses
-at most the runs in flight. A run that raises is recorded in ``OUT/errors.csv`` and the
-others go on. ``OUT/results.csv`` is the concatenation of all run files.
+into the same folder skips the runs whose file holds a complete, valid run (see
+:func:`read_run_file`), so an interrupted benchmark loses at most the runs in flight. A
+damaged or partial run file is moved aside to ``NAME.csv.damaged`` with a
+:class:`RunFileWarning` and the run is done again. ``OUT/results.csv`` is the concatenation of
+the valid run files of the plan, in plan order.
+
+A run's file name (:attr:`RunSpec.file_name`) hashes everything its rows depend on: the seed,
+the contact budget, the env's arguments, and the SHA-256 of every mesh and model file it reads.
+
+Several benchmarks may share one ``OUT``: a run in progress is claimed by an exclusive
+``flock`` on ``OUT/runs/NAME.lock`` held by the benchmark running it, which the kernel releases
+if that process dies. Another benchmark skips claimed runs, waits for them at the end, and
+takes over those that were not finished. Every file is written under a temporary name unique
+to its writer (pid and a random UUID) and then renamed over the target in one step.
+
+A run that raises is recorded in ``OUT/errors.csv``, which describes the latest benchmark only
+(it is removed when that benchmark had no failure), and the others go on.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
+import io
 import json
+import math
 import os
 import time
 import traceback
+import uuid
+import warnings
+import xml.etree.ElementTree as ET
 import zlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
+
+from tactile_env.objects import MESH_SUFFIXES
+
+try:
+    import fcntl
+except ImportError:  # Windows: no flock, so runs are not claimed (each benchmark does all of its own)
+    fcntl = None
 
 RESULT_COLUMNS = (
     "object", "agent", "run", "seed", "step", "x", "y", "z", "rmse_mm", "start_rmse_mm", "on_object", "taps",
@@ -34,6 +61,10 @@ class RunSpec:
 
     The seed depends on the object, the run index and the base seed, not on the agent, so
     every agent meets the same episode (the same procedural shape, pose and noise).
+
+    ``content_hashes`` holds (path, SHA-256 hex digest) of every file the run reads: the
+    object's mesh file (and, for a .urdf, the collision meshes it names) and the learned
+    agent's model and configs. :func:`plan` fills it in; built-in objects and agents read none.
     """
 
     object: str
@@ -42,13 +73,16 @@ class RunSpec:
     seed: int
     contacts: int
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    content_hashes: tuple[tuple[str, str], ...] = ()
 
     @property
     def file_name(self) -> str:
         """Names everything the run's rows depend on, so a resume never reuses a run made otherwise."""
         safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in f"{self.object}__{self.agent}")
-        settings = json.dumps({"seed": self.seed, "contacts": self.contacts, "env": self.env_kwargs}, sort_keys=True)
-        digest = hashlib.sha1(settings.encode()).hexdigest()[:10]
+        settings: dict[str, Any] = {"seed": self.seed, "contacts": self.contacts, "env": self.env_kwargs}
+        if self.content_hashes:  # only then, so the names of runs that read no file stay as they were
+            settings["files"] = dict(self.content_hashes)
+        digest = hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
         return f"{safe}__run{self.run:03d}__{digest}.csv"
 
 
@@ -60,13 +94,85 @@ def run_seed(base_seed: int, object_spec: str, run: int) -> int:
 
 def plan(objects: Sequence[str], agents: Sequence[str], runs: int, contacts: int, base_seed: int,
          env_kwargs: dict[str, Any] | None = None) -> list[RunSpec]:  # fmt: skip
-    """Every (object, agent, run) of a benchmark, in a fixed order."""
+    """Every (object, agent, run) of a benchmark, in a fixed order.
+
+    The files each object and agent reads are hashed here, once per object and agent.
+    """
+    object_hashes = {obj: _content_hashes(object_files(obj)) for obj in dict.fromkeys(objects)}
+    agent_hashes = {agent: _content_hashes(agent_files(agent)) for agent in dict.fromkeys(agents)}
     return [
-        RunSpec(obj, agent, run, run_seed(base_seed, obj, run), contacts, dict(env_kwargs or {}))
+        RunSpec(
+            obj,
+            agent,
+            run,
+            run_seed(base_seed, obj, run),
+            contacts,
+            dict(env_kwargs or {}),
+            object_hashes[obj] + agent_hashes[agent],
+        )
         for obj in objects
         for run in range(runs)
         for agent in agents
     ]
+
+
+def object_files(object_spec: str) -> list[Path]:
+    """The files an object spec makes the env read: a mesh file, and for a .urdf the collision
+    meshes it names (resolved as ``tactile_env.objects`` does: relative to the URDF's folder).
+
+    A URDF that cannot be parsed contributes only itself; the run reports the error.
+    """
+    path = Path(os.fspath(object_spec).strip())
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        return []
+    files = [path]
+    if suffix == ".urdf":
+        try:
+            root = ET.parse(path).getroot()
+        except (OSError, ET.ParseError):
+            return files
+        for mesh in root.findall("link/collision/geometry/mesh"):
+            filename = mesh.get("filename") or ""
+            if filename and ("://" not in filename or filename.startswith("file://")):
+                files.append(path.parent / filename.removeprefix("file://"))
+    return files
+
+
+def agent_files(agent_spec: str) -> list[Path]:
+    """The files an agent spec makes the agent read: for ``learned:PATH`` the policy's files
+    (``NAME.pt`` and ``NAME.json`` for a weights-only policy; an SB3 zip and every config the
+    agent may read its algorithm from); none for the other agents.
+
+    The lookups mirror agents/learned.py and train/policy_file.py (``run_algo``), which this
+    module does not import (they need torch): keep them in step.
+    """
+    name, _, argument = agent_spec.partition(":")
+    if name != "learned" or not argument:
+        return []
+    model = Path(argument)
+    if model.suffix in (".pt", ".json"):
+        return [model.with_suffix(".pt"), model.with_suffix(".json")]
+    return [model, model.with_suffix(".yml"), model.parent / "config.yml", model.parent.parent / "config.yml"]
+
+
+def _content_hashes(paths: Sequence[Path]) -> tuple[tuple[str, str], ...]:
+    """(path, SHA-256) of each file that exists; a missing file fails its run, which reports it."""
+    hashes = {}
+    for path in paths:
+        try:
+            hashes[str(path)] = _sha256(path)
+        except (FileNotFoundError, IsADirectoryError, NotADirectoryError):
+            continue
+    return tuple(hashes.items())
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def make_agent(agent_spec: str, env: Any, seed: int):
@@ -167,6 +273,10 @@ def _execute_ray(specs: Sequence[RunSpec], address: str | None) -> Iterator[Outc
             ray.shutdown()
 
 
+#: How often a benchmark looks again at runs that another benchmark on the same OUT is doing [s].
+CLAIM_POLL_S = 0.5
+
+
 def run_benchmark(
     specs: Sequence[RunSpec],
     out: Path,
@@ -174,25 +284,146 @@ def run_benchmark(
     backend: str = "joblib",
     address: str | None = None,
     progress: Callable[[Outcome], None] | None = None,
+    on_wait: Callable[[list[RunSpec]], None] | None = None,
 ) -> dict[str, int]:
-    """Run the specs not yet done in ``out``; returns counts of done, skipped and failed runs."""
+    """Run the specs not yet done in ``out``; returns counts of done, skipped and failed runs.
+
+    "skipped" counts the runs found complete, including those another benchmark on the same
+    ``out`` finished meanwhile. Runs that another benchmark has claimed are left to it; once
+    this benchmark's own runs are done it waits for them (``on_wait`` is called with them each
+    time it starts waiting) and runs those that were given up unfinished.
+    """
     run_dir = out / "runs"
     run_dir.mkdir(parents=True, exist_ok=True)
-    todo = [s for s in specs if not (run_dir / s.file_name).exists()]
-    counts = {"skipped": len(specs) - len(todo), "done": 0, "failed": 0}
-    if backend == "joblib" and jobs > 1:
-        _prepare_ground_truths(todo)
-    for outcome in execute(todo, jobs, backend, address):
-        if outcome.rows is not None:
-            _write_rows_atomically(run_dir / outcome.spec.file_name, outcome.rows)
-            counts["done"] += 1
-        else:
-            _append_error(out / "errors.csv", outcome)
-            counts["failed"] += 1
-        if progress is not None:
-            progress(outcome)
+    errors_path = out / "errors.csv"
+    counts = {"skipped": 0, "done": 0, "failed": 0}
+    failures: list[Outcome] = []
+    _write_errors(errors_path, failures)  # errors.csv describes this benchmark only
+    pending = list(specs)
+    claims: dict[str, _Claim] = {}  # by run file name
+    announced: list[RunSpec] = []
+    try:
+        while pending:
+            todo, held_elsewhere = [], []
+            for spec in pending:
+                taken = _take(spec, run_dir)
+                if taken is _DONE:
+                    counts["skipped"] += 1
+                elif taken is None:
+                    held_elsewhere.append(spec)
+                else:
+                    claims[spec.file_name] = taken
+                    todo.append(spec)
+            if backend == "joblib" and jobs > 1:
+                _prepare_ground_truths(todo)
+            for outcome in execute(todo, jobs, backend, address):
+                outcome = _checked(outcome)
+                if outcome.rows is not None:
+                    _write_run_file(run_dir / outcome.spec.file_name, outcome.rows)
+                    counts["done"] += 1
+                else:
+                    failures.append(outcome)
+                    _write_errors(errors_path, failures)
+                    counts["failed"] += 1
+                claims.pop(outcome.spec.file_name).release()
+                if progress is not None:
+                    progress(outcome)
+            if held_elsewhere and not todo:
+                if on_wait is not None and held_elsewhere != announced:
+                    on_wait(held_elsewhere)
+                    announced = held_elsewhere
+                time.sleep(CLAIM_POLL_S)
+            pending = held_elsewhere
+    finally:
+        for claim in claims.values():
+            claim.release()
+        _write_errors(errors_path, failures)
     merge_results(specs, out)
     return counts
+
+
+class RunFileWarning(RuntimeWarning):
+    """A run file under ``OUT/runs/`` is damaged or incomplete: it is not counted (and is rerun)."""
+
+
+class RunFileError(ValueError):
+    """A run file does not hold a complete, valid run of its spec; the message names the file and why."""
+
+
+_DONE = object()
+
+
+def _take(spec: RunSpec, run_dir: Path) -> _Claim | object | None:
+    """_DONE if the run's file is complete, None if another benchmark holds the run, else our claim."""
+    path = run_dir / spec.file_name
+    if run_file_problem(path, spec) is None:
+        return _DONE
+    claim = _Claim.take(path.with_suffix(".lock"))
+    if claim is None:
+        return None
+    problem = run_file_problem(path, spec)  # again: its holder may have finished it just before we claimed it
+    if problem is None:
+        claim.release()
+        return _DONE
+    if path.exists():
+        aside = path.with_name(path.name + ".damaged")
+        warnings.warn(f"{problem}; moved to {aside.name} and rerun", RunFileWarning, stacklevel=3)
+        os.replace(path, aside)
+    return claim
+
+
+class _Claim:
+    """An exclusive flock on ``runs/NAME.lock``: the kernel drops it when the holder exits, however it exits."""
+
+    def __init__(self, path: Path, fd: int | None) -> None:
+        self.path = path
+        self.fd = fd
+
+    @classmethod
+    def take(cls, path: Path) -> _Claim | None:
+        """The claim on ``path``, or None if another process holds it."""
+        if fcntl is None:
+            return cls(path, None)
+        for _ in range(10):
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                return None
+            # The holder deletes the lock file before it lets go: if it did so after we opened it,
+            # we hold a lock on a deleted file and must claim the one now at the path instead.
+            try:
+                current = os.stat(path)
+            except FileNotFoundError:
+                current = None
+            opened = os.fstat(fd)
+            if current is not None and (current.st_dev, current.st_ino) == (opened.st_dev, opened.st_ino):
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())  # for people: which process runs it
+                return cls(path, fd)
+            os.close(fd)
+        return None
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        with contextlib.suppress(FileNotFoundError):
+            self.path.unlink()
+        os.close(self.fd)
+        self.fd = None
+
+
+def _checked(outcome: Outcome) -> Outcome:
+    """The outcome, or a failure if its rows would not make a valid run file (a NaN, a missing step)."""
+    if outcome.rows is None:
+        return outcome
+    try:
+        _parse_run_table(_csv_text(outcome.rows), outcome.spec)
+    except ValueError as error:
+        message = f"RunFileError: the run's rows would not make a valid run file: it {error}\n"
+        return Outcome(outcome.spec, None, message, outcome.seconds)
+    return outcome
 
 
 def _prepare_ground_truths(specs: Sequence[RunSpec]) -> None:
@@ -217,38 +448,151 @@ def _prepare_ground_truths(specs: Sequence[RunSpec]) -> None:
 
 
 def merge_results(specs: Sequence[RunSpec], out: Path) -> Path:
-    """Write ``out/results.csv`` from the run files of ``specs`` that exist, in plan order."""
+    """Write ``out/results.csv`` from the valid run files of ``specs``, in plan order.
+
+    A missing run file is left out; a damaged one is left out with a :class:`RunFileWarning`.
+    """
     path = out / "results.csv"
-    temporary = path.with_suffix(".csv.tmp")
-    with temporary.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=RESULT_COLUMNS)
-        writer.writeheader()
+    with _atomic_open(path) as handle:
+        writer = csv.writer(handle)
+        writer.writerow(RESULT_COLUMNS)
         for spec in specs:
-            run_file = out / "runs" / spec.file_name
-            if run_file.exists():
-                with run_file.open(newline="") as run_handle:
-                    writer.writerows(csv.DictReader(run_handle))
-    os.replace(temporary, path)
+            try:
+                rows = read_run_file(out / "runs" / spec.file_name, spec)
+            except FileNotFoundError:
+                continue
+            except RunFileError as error:
+                warnings.warn(f"{error}; left out of {path}", RunFileWarning, stacklevel=2)
+                continue
+            writer.writerows(rows)
     return path
 
 
-def _write_rows_atomically(path: Path, rows: list[dict[str, Any]]) -> None:
-    temporary = path.with_suffix(".tmp")
-    with temporary.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=RESULT_COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
-    os.replace(temporary, path)
+def read_run_file(path: Path, spec: RunSpec) -> list[list[str]]:
+    """The data rows of a complete, valid run file of ``spec``, as written (strings).
+
+    Valid means: UTF-8 CSV; the header is exactly :data:`RESULT_COLUMNS`; exactly
+    ``spec.contacts`` rows of as many fields; steps 1..N in order, each once; object, agent,
+    run and seed those of ``spec``; every other field a finite number.
+
+    Raises:
+        FileNotFoundError: there is no file at ``path``.
+        RunFileError: the file is unreadable or not valid; the message names it and says why.
+    """
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise
+    except OSError as error:
+        raise RunFileError(f"run file {path} cannot be read: {error}") from error
+    try:
+        return _parse_run_table(data.decode("utf-8"), spec)
+    except UnicodeDecodeError as error:
+        raise RunFileError(f"run file {path} is not UTF-8 text (byte {error.start}: {error.reason})") from error
+    except ValueError as error:
+        raise RunFileError(f"run file {path} {error}") from error
 
 
-def _append_error(path: Path, outcome: Outcome) -> None:
-    new = not path.exists()
-    with path.open("a", newline="") as handle:
+def run_file_problem(path: Path, spec: RunSpec) -> str | None:
+    """None if ``path`` holds a complete, valid run of ``spec``, else why not (naming the file)."""
+    try:
+        read_run_file(path, spec)
+    except FileNotFoundError:
+        return f"run file {path} does not exist"
+    except RunFileError as error:
+        return str(error)
+    return None
+
+
+_IDENTITY_COLUMNS = ("object", "agent", "run", "seed")
+
+
+def _parse_run_table(text: str, spec: RunSpec) -> list[list[str]]:
+    """The rows of a run file's text; ValueError saying what is wrong (the caller names the file)."""
+    try:
+        table = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as error:
+        raise ValueError(f"is not CSV: {error}") from error
+    if not table:
+        raise ValueError("is empty")
+    if not text.endswith("\n"):  # every row ends with a line break: the last one was cut off
+        raise ValueError("does not end with a line break (truncated)")
+    header, rows = tuple(table[0]), table[1:]
+    if header != RESULT_COLUMNS:
+        raise ValueError(f"has the columns {_short(header)}, expected {', '.join(RESULT_COLUMNS)}")
+    if len(rows) != spec.contacts:
+        raise ValueError(f"holds {len(rows)} rows, expected {spec.contacts} (one per contact)")
+    expected = dict(zip(_IDENTITY_COLUMNS, (spec.object, spec.agent, str(spec.run), str(spec.seed)), strict=True))
+    for number, row in enumerate(rows, start=1):
+        if len(row) != len(RESULT_COLUMNS):
+            raise ValueError(f"row {number} has {len(row)} fields, expected {len(RESULT_COLUMNS)}")
+        values = dict(zip(RESULT_COLUMNS, row, strict=True))
+        for column, value in expected.items():
+            if values[column] != value:
+                raise ValueError(f"row {number} has {column} {_short(values[column])}, expected {value!r}")
+        for column in RESULT_COLUMNS[len(_IDENTITY_COLUMNS) :]:
+            try:
+                finite = math.isfinite(float(values[column]))
+            except ValueError:
+                finite = False
+            if not finite:
+                raise ValueError(f"row {number} has {column} {_short(values[column])}, not a finite number")
+        if values["step"] != str(number):
+            raise ValueError(
+                f"row {number} has step {_short(values['step'])}: steps must be 1..{spec.contacts} in order, once each"
+            )
+    return rows
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _csv_text(rows: list[dict[str, Any]]) -> str:
+    """A run file's text, exactly as csv writes it (the bytes of existing run files stay the same)."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=RESULT_COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def _write_run_file(path: Path, rows: list[dict[str, Any]]) -> None:
+    with _atomic_open(path) as handle:
+        handle.write(_csv_text(rows))
+
+
+@contextlib.contextmanager
+def _atomic_open(path: Path) -> Iterator[TextIO]:
+    """A text handle whose content replaces ``path`` in one step when the block ends without error.
+
+    The temporary file's name is unique to this writer (pid and a random UUID), so concurrent
+    writers of one path, in threads or processes, never write into each other's file.
+    """
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp")
+    try:
+        with temporary.open("x", encoding="utf-8", newline="") as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+
+
+def _write_errors(path: Path, failures: Sequence[Outcome]) -> None:
+    """errors.csv with one row per failed run of this benchmark; removed when there is none."""
+    if not failures:
+        path.unlink(missing_ok=True)
+        return
+    with _atomic_open(path) as handle:
         writer = csv.writer(handle)
-        if new:
-            writer.writerow(["object", "agent", "run", "seed", "error"])
-        spec = outcome.spec
-        writer.writerow([spec.object, spec.agent, spec.run, spec.seed, outcome.error])
+        writer.writerow(["object", "agent", "run", "seed", "error"])
+        for outcome in failures:
+            spec = outcome.spec
+            writer.writerow([spec.object, spec.agent, spec.run, spec.seed, outcome.error])
 
 
 def spec_dicts(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
-from collections import defaultdict
+import math
+import warnings
+from collections import Counter, defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,26 +31,45 @@ class Curves:
     run_ids: dict[tuple[str, str], np.ndarray]
 
 
-def load_curves(results_csv: Path) -> Curves:
-    """Group the rows of results.csv into per-run curves; only complete runs are kept."""
-    runs: dict[tuple[str, str, int], list[dict[str, str]]] = defaultdict(list)
-    objects: list[str] = []
-    agents: list[str] = []
-    with Path(results_csv).open(newline="") as handle:
-        for row in csv.DictReader(handle):
-            runs[(row["object"], row["agent"], int(row["run"]))].append(row)
-            if row["object"] not in objects:
-                objects.append(row["object"])
-            if row["agent"] not in agents:
-                agents.append(row["agent"])
+def load_curves(results_csv: Path, contacts: int | None = None) -> Curves:
+    """Group the rows of results.csv into per-run curves; only complete runs are kept.
+
+    A run (object, agent, run) is complete if its steps are 1..N, each once, and all its
+    numbers are finite. N is ``contacts`` (the benchmark's budget) when given; otherwise each
+    run's own last step, and then every complete run must have the same N. Each run left out
+    is named in a ``RuntimeWarning``.
+
+    Raises:
+        ValueError: ``results_csv`` is not a UTF-8 CSV with the benchmark's columns, ``contacts``
+            is not a positive integer, or (``contacts`` not given) complete runs of different
+            lengths are found.
+    """
+    if contacts is not None and (isinstance(contacts, bool) or not isinstance(contacts, int) or contacts < 1):
+        raise ValueError(f"contacts must be a positive integer (the benchmark's budget) or None, got {contacts!r}")
+    runs = _read_runs(Path(results_csv))
+    steps_of: dict[tuple[str, str, str], int] = {}
+    for key, rows in runs.items():
+        problem = _run_problem(rows, contacts)
+        if problem is None:
+            steps_of[key] = len(rows)
+        else:
+            warnings.warn(f"{results_csv}: run {_run_name(key)} left out: {problem}", RuntimeWarning, stacklevel=2)
+    if contacts is None and len(set(steps_of.values())) > 1:
+        lengths = defaultdict(list)
+        for key, n in steps_of.items():
+            lengths[n].append(_run_name(key))
+        found = "; ".join(f"{n} contacts: {', '.join(names)}" for n, names in sorted(lengths.items()))
+        raise ValueError(
+            f"{results_csv}: runs of different lengths ({found}); pass contacts=N, the benchmark's budget, "
+            "to keep only the complete runs"
+        )
     grouped: dict[str, dict[tuple[str, str], list]] = {
         k: defaultdict(list) for k in ("rmse", "on", "time", "ms", "xy", "run")
     }
-    lengths = {len(rows) for rows in runs.values()}
-    contacts = max(lengths) if lengths else 0
-    for (obj, agent, run), rows in sorted(runs.items()):
-        if len(rows) != contacts:
-            continue
+    objects = list(dict.fromkeys(obj for obj, _, _ in steps_of))  # in the order of the file
+    agents = list(dict.fromkeys(agent for _, agent, _ in steps_of))
+    for obj, agent, run in sorted(steps_of, key=lambda key: (key[0], key[1], int(key[2]))):
+        rows = runs[(obj, agent, run)]
         rows.sort(key=lambda r: int(r["step"]))
         rmse = [float(rows[0]["start_rmse_mm"])] + [float(r["rmse_mm"]) for r in rows]
         grouped["rmse"][(obj, agent)].append(rmse)
@@ -55,13 +77,76 @@ def load_curves(results_csv: Path) -> Curves:
         grouped["time"][(obj, agent)].append(np.cumsum([float(r["robot_time_s"]) for r in rows]))
         grouped["ms"][(obj, agent)].append([float(r["decision_ms"]) for r in rows])
         grouped["xy"][(obj, agent)].append(np.array([[float(r["x"]), float(r["y"])] for r in rows]))
-        grouped["run"][(obj, agent)].append(run)
+        grouped["run"][(obj, agent)].append(int(run))
     as_arrays = {name: {k: np.array(v) for k, v in values.items()} for name, values in grouped.items() if name != "xy"}
     return Curves(
         rmse_mm=as_arrays["rmse"], on_object=as_arrays["on"], total_time_s=as_arrays["time"],
         decision_ms=as_arrays["ms"], contacts_xy=dict(grouped["xy"]), objects=objects, agents=agents,
         run_ids=as_arrays["run"],
     )  # fmt: skip
+
+
+#: The columns the summary reads, besides object, agent and run.
+_NUMERIC_COLUMNS = ("step", "x", "y", "rmse_mm", "start_rmse_mm", "on_object", "robot_time_s", "decision_ms")
+
+
+def _read_runs(results_csv: Path) -> dict[tuple[str, str, str], list[dict[str, str]]]:
+    """The rows of results.csv by (object, agent, run), in file order."""
+    try:
+        text = results_csv.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{results_csv} is not UTF-8 text (byte {error.start}: {error.reason})") from error
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    try:
+        header = reader.fieldnames or []
+        missing = [c for c in ("object", "agent", "run", *_NUMERIC_COLUMNS) if c not in header]
+        if missing:
+            raise ValueError(
+                f"{results_csv} lacks the column(s) {', '.join(missing)}; is it a benchmark's results.csv?"
+            )
+        runs: dict[tuple[str, str, str], list[dict[str, str]]] = defaultdict(list)
+        for row in reader:
+            runs[(row["object"], row["agent"], row["run"])].append(row)
+    except csv.Error as error:
+        raise ValueError(f"{results_csv} is not CSV: {error}") from error
+    return runs
+
+
+def _run_problem(rows: list[dict[str, str]], contacts: int | None) -> str | None:
+    """Why the rows of one run are not a complete run (None if they are)."""
+    try:
+        int(rows[0]["run"])
+        steps = sorted(int(r["step"]) for r in rows)
+        for row in rows:
+            int(row["on_object"])
+        finite = all(math.isfinite(float(r[c])) for r in rows for c in _NUMERIC_COLUMNS)
+    except (TypeError, ValueError):  # TypeError: a short row, whose missing fields read as None
+        return "a field is not a number"
+    if not finite:
+        return "a field is not a finite number"
+    expected = contacts if contacts is not None else steps[-1]
+    if steps != list(range(1, expected + 1)):
+        counts = Counter(steps)
+        repeated = sorted(step for step, n in counts.items() if n > 1)
+        missing = sorted(set(range(1, expected + 1)) - set(counts))
+        extra = sorted(step for step in counts if not 1 <= step <= expected)
+        found = ", ".join(
+            f"{label} {_steps_text(values)}"
+            for label, values in (("repeated", repeated), ("missing", missing), ("outside", extra))
+            if values
+        )
+        return f"its steps are not 1..{expected} once each ({found})"
+    return None
+
+
+def _steps_text(steps: list[int], limit: int = 8) -> str:
+    shown = ", ".join(str(s) for s in steps[:limit])
+    return shown + (f" and {len(steps) - limit} more" if len(steps) > limit else "")
+
+
+def _run_name(key: tuple[str, str, str]) -> str:
+    obj, agent, run = key
+    return f"(object {obj!r}, agent {agent!r}, run {run})"
 
 
 def average_curves(curves: Curves, agent: str) -> np.ndarray | None:
