@@ -35,7 +35,7 @@ import uuid
 import warnings
 import xml.etree.ElementTree as ET
 import zlib
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -240,12 +240,16 @@ def _guarded(spec: RunSpec) -> Outcome:
 
 
 def execute(
-    specs: Sequence[RunSpec], jobs: int, backend: str = "joblib", address: str | None = None
+    specs: Iterable[RunSpec], jobs: int, backend: str = "joblib", address: str | None = None
 ) -> Iterator[Outcome]:
-    """Run the specs and yield their outcomes as they finish (in any order)."""
+    """Run the specs and yield their outcomes as they finish (in any order).
+
+    ``specs`` is read as runs are started: serially one by one, by joblib a few (2 x ``jobs``)
+    ahead of the workers, by Ray all at once.
+    """
     if backend == "ray":
         yield from _execute_ray(specs, address)
-    elif jobs == 1 or len(specs) <= 1:
+    elif jobs == 1:
         for spec in specs:
             yield _guarded(spec)
     else:
@@ -254,7 +258,7 @@ def execute(
         yield from Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_guarded)(s) for s in specs)
 
 
-def _execute_ray(specs: Sequence[RunSpec], address: str | None) -> Iterator[Outcome]:
+def _execute_ray(specs: Iterable[RunSpec], address: str | None) -> Iterator[Outcome]:
     try:
         import ray
     except ImportError as error:
@@ -302,21 +306,35 @@ def run_benchmark(
     pending = list(specs)
     claims: dict[str, _Claim] = {}  # by run file name
     announced: list[RunSpec] = []
+
+    def claimed(candidates: list[RunSpec], held_elsewhere: list[RunSpec]) -> Iterator[RunSpec]:
+        """The candidates this benchmark claims, each claimed only as it is about to start, so
+        that another benchmark on ``out`` can take the ones not started yet."""
+        for spec in candidates:
+            taken = _take(spec, run_dir)
+            if taken is _DONE:
+                counts["skipped"] += 1
+            elif taken is None:
+                held_elsewhere.append(spec)
+            else:
+                claims[spec.file_name] = taken
+                yield spec
+
     try:
         while pending:
-            todo, held_elsewhere = [], []
+            candidates = []
             for spec in pending:
-                taken = _take(spec, run_dir)
-                if taken is _DONE:
+                if run_file_problem(run_dir / spec.file_name, spec) is None:
                     counts["skipped"] += 1
-                elif taken is None:
-                    held_elsewhere.append(spec)
                 else:
-                    claims[spec.file_name] = taken
-                    todo.append(spec)
+                    candidates.append(spec)
             if backend == "joblib" and jobs > 1:
-                _prepare_ground_truths(todo)
-            for outcome in execute(todo, jobs, backend, address):
+                _prepare_ground_truths(candidates)
+            held_elsewhere: list[RunSpec] = []
+            started = 0
+            workers = jobs if len(candidates) > 1 else 1  # no process pool for a single run
+            for outcome in execute(claimed(candidates, held_elsewhere), workers, backend, address):
+                started += 1
                 outcome = _checked(outcome)
                 if outcome.rows is not None:
                     _write_run_file(run_dir / outcome.spec.file_name, outcome.rows)
@@ -328,14 +346,14 @@ def run_benchmark(
                 claims.pop(outcome.spec.file_name).release()
                 if progress is not None:
                     progress(outcome)
-            if held_elsewhere and not todo:
+            if held_elsewhere and not started:
                 if on_wait is not None and held_elsewhere != announced:
                     on_wait(held_elsewhere)
                     announced = held_elsewhere
                 time.sleep(CLAIM_POLL_S)
             pending = held_elsewhere
     finally:
-        for claim in claims.values():
+        for claim in list(claims.values()):
             claim.release()
         _write_errors(errors_path, failures)
     merge_results(specs, out)

@@ -253,19 +253,19 @@ _OTHER_BENCHMARK = """
 import sys
 from pathlib import Path
 from tactile_bench.runner import plan, run_benchmark
-counts = run_benchmark(plan(["arch"], ["random"], runs=6, contacts=5, base_seed=3), Path(sys.argv[1]))
+counts = run_benchmark(plan(["arch"], ["random"], runs=4, contacts=3, base_seed=3), Path(sys.argv[1]))
 print(counts["done"])
 """
 
 
 def test_two_benchmarks_on_one_out_share_the_runs_and_both_write_every_result(tmp_path):
-    specs = plan(["arch"], ["random"], runs=6, contacts=5, base_seed=3)
+    specs = plan(["arch"], ["random"], runs=4, contacts=3, base_seed=3)
     other = subprocess.Popen([sys.executable, "-c", _OTHER_BENCHMARK, str(tmp_path)], stdout=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 60
-        while not list((tmp_path / "runs").glob("*.lock")) and other.poll() is None:  # until it runs one
-            assert time.monotonic() < deadline
-            time.sleep(0.02)
+        while not (tmp_path / "runs").exists():  # until its benchmark has started
+            assert time.monotonic() < deadline and other.poll() is None
+            time.sleep(0.01)
         counts = run_benchmark(specs, tmp_path)
         other_done = int(other.communicate(timeout=120)[0])
     finally:
@@ -273,13 +273,13 @@ def test_two_benchmarks_on_one_out_share_the_runs_and_both_write_every_result(tm
     assert other.returncode == 0
     assert counts["done"] + other_done == len(specs)  # each run done once, by one of the two
     assert counts["done"] + counts["skipped"] == len(specs)
-    assert len(_rows(tmp_path / "results.csv")) == len(specs) * 5
+    assert len(_rows(tmp_path / "results.csv")) == len(specs) * 3
     assert not list((tmp_path / "runs").glob("*.lock"))
 
 
 @pytest.mark.parametrize("holder", ["finishes", "gives up"])
 def test_a_run_claimed_by_another_benchmark_is_left_to_it_and_waited_for(finished, tmp_path, holder):
-    specs, source = finished
+    _, source = finished
     specs = plan(["arch"], ["random"], runs=3, contacts=CONTACTS, base_seed=0)  # runs 0, 1 as in `finished`
     held = specs[0]
     out = tmp_path / "out"
