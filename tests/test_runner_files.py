@@ -12,7 +12,6 @@ import sys
 import threading
 import time
 
-import numpy as np
 import pytest
 
 from tactile_bench import cli, runner
@@ -421,4 +420,4 @@ def test_plan_hashes_each_file_once(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "_sha256", lambda path: hashed.append(path) or real(path))
     specs = plan([str(mesh), "arch"], ["random", "grid"], runs=5, contacts=2, base_seed=0)
     assert hashed == [mesh]
-    assert np.all([s.content_hashes == ((str(mesh), real(mesh)),) for s in specs if s.object == str(mesh)])
+    assert all(s.content_hashes == ((str(mesh), real(mesh)),) for s in specs if s.object == str(mesh))
