@@ -67,8 +67,10 @@ def benchmark(args: argparse.Namespace) -> int:
 
     objects, agent_specs = parse_objects(args.objects), parse_agents(args.agents)
     _check_objects_load(objects)
+    env_kwargs = _checked_env_kwargs(getattr(args, "env_kwargs", None) or [], objects[0], args.contacts)
+    reference = _checked_reference(getattr(args, "reference", "gpc"), agent_specs)
     out = Path(args.out)
-    specs = plan(objects, agent_specs, args.runs, args.contacts, args.seed)
+    specs = plan(objects, agent_specs, args.runs, args.contacts, args.seed, env_kwargs)
     done_before = sum(run_file_problem(out / "runs" / s.file_name, s) is None for s in specs)
     print(f"{len(specs)} runs ({len(objects)} objects x {len(agent_specs)} agents x {args.runs} runs, "
           f"{args.contacts} contacts); {done_before} already in {out}/runs, skipped", flush=True)  # fmt: skip
@@ -103,14 +105,46 @@ def benchmark(args: argparse.Namespace) -> int:
     if not curves.rmse_mm:
         print("no finished runs to summarise")
         return 1
-    summary = write_summary(curves, out, args.target_rmse)
+    summary = write_summary(
+        curves, out, args.target_rmse, reference if reference in curves.agents else None, env_kwargs
+    )
     print()
     print(markdown_table(summary))
     plot_rmse_curves(curves, out / "rmse_curves.png")
-    plot_contact_locations(curves, _height_maps(curves.objects), _extent(), out / "contact_locations.png")
+    plot_contact_locations(curves, _height_maps(curves.objects, env_kwargs), _extent(), out / "contact_locations.png")
     print(f"results: {out}/results.csv; summary: {out}/summary.md, {out}/summary.json")
     print(f"plots: {out}/rmse_curves.png (paper Fig. 7), {out}/contact_locations.png (paper Fig. 8)")
     return 1 if failures else 0
+
+
+def _usage_error(message: str) -> SystemExit:
+    """A mistake in the command line: the message on stderr and exit status 2, as argparse does."""
+    print(f"tactile-explore: error: {message}", file=sys.stderr)
+    return SystemExit(2)
+
+
+def _checked_env_kwargs(items: Sequence[str], first_object: str, contacts: int) -> dict:
+    """``--env-kwargs`` parsed and tried on a real env before any run starts."""
+    from tactile_bench.env_kwargs import parse_env_kwargs
+    from tactile_env.env import TactileExploreEnv
+
+    try:
+        env_kwargs = parse_env_kwargs(items)
+        TactileExploreEnv(object=first_object, max_contacts=contacts, **env_kwargs).close()
+    except (TypeError, ValueError) as error:
+        raise _usage_error(f"--env-kwargs: {error}") from None
+    return env_kwargs
+
+
+def _checked_reference(reference: str | None, agent_specs: Sequence[str]) -> str | None:
+    """The agent the p-values compare against; it must be one of ``--agents`` (``none``: no p-values)."""
+    if reference is None or reference == "none":
+        return None
+    if reference not in agent_specs:
+        if reference == "gpc":  # the default, with a benchmark that leaves gpc out: no tests
+            return None
+        raise _usage_error(f"--reference {reference!r} is not one of --agents ({', '.join(agent_specs)})")
+    return reference
 
 
 def _extent() -> tuple[float, float]:
@@ -120,13 +154,13 @@ def _extent() -> tuple[float, float]:
     return workspace.size_x_m, workspace.size_y_m
 
 
-def _height_maps(objects: Sequence[str]) -> dict:
-    """Each object's benchmark surface, (N, N) [m], for the background of Fig. 8."""
+def _height_maps(objects: Sequence[str], env_kwargs: dict | None = None) -> dict:
+    """Each object's benchmark surface, (N, N) [m], for the background of Fig. 8 (scanned as the runs' was)."""
     from tactile_env.env import TactileExploreEnv
 
     maps = {}
     for obj in objects:
-        env = TactileExploreEnv(object=obj, max_contacts=1)
+        env = TactileExploreEnv(object=obj, max_contacts=1, **(env_kwargs or {}))
         env.reset(seed=0)
         n = env.workspace.query_grid_n
         maps[obj] = env.truth.surface_m.reshape(n, n)
@@ -156,7 +190,7 @@ def demo(args: argparse.Namespace) -> int:
     )
     namespace = argparse.Namespace(
         objects="arch,block", agents=DEFAULT_AGENTS, runs=3, contacts=100, jobs=2, out=args.out, seed=0,
-        backend="joblib", address=None, target_rmse=3.0,
+        backend="joblib", address=None, target_rmse=3.0, env_kwargs=[], reference="gpc",
     )  # fmt: skip
     return benchmark(namespace)
 
@@ -188,6 +222,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument(
         "--target-rmse", type=float, default=3.0, help="RMSE [mm] for the contacts/robot-time-to-target columns"
+    )
+    bench.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env arguments for every run, e.g. contact_noise_m=0.001 contact_report=fingertip random_pose=True "
+        "(values are Python literals or bare words; recorded in each run's identity and in summary.json)",
+    )
+    bench.add_argument(
+        "--reference",
+        default="gpc",
+        help="agent the paired Wilcoxon p-values compare every other agent with (default gpc; none: no tests)",
     )
     bench.set_defaults(handler=benchmark)
 

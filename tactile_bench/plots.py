@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tactile_bench.summary import Curves, average_curves
+from tactile_bench.summary import Curves, average_curves, object_labels
 
 
 def _pyplot():
@@ -19,8 +19,9 @@ def _pyplot():
 
 
 def plot_rmse_curves(curves: Curves, path: Path) -> Path:
-    """Fig. 7: mean RMSE with a shaded one-std band, one line per agent, one panel per object plus the average."""
+    """Fig. 7: mean RMSE with a +-1 sample std band, one line per agent, one panel per object plus the average."""
     plt = _pyplot()
+    labels = object_labels(curves.objects)
     panels = [*curves.objects, "average"]
     columns = min(4, len(panels))
     rows = int(np.ceil(len(panels) / columns))
@@ -31,16 +32,21 @@ def plot_rmse_curves(curves: Curves, path: Path) -> Path:
             if rmse is None:
                 continue
             steps = np.arange(rmse.shape[1])
-            mean, std = rmse.mean(axis=0), rmse.std(axis=0)
+            mean = rmse.mean(axis=0)
+            std = rmse.std(axis=0, ddof=1) if len(rmse) > 1 else np.zeros_like(mean)
             (line,) = axis.plot(steps, mean, label=agent, lw=1.6)
             axis.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
-        axis.set_title(panel if panel != "average" else "average over objects")
+        runs = {len(curves.run_ids[(panel, a)]) for a in curves.agents if (panel, a) in curves.run_ids}
+        runs_text = f"n = {min(runs)}" if len(runs) == 1 else f"n = {min(runs)}-{max(runs)}" if runs else ""
+        title = labels[panel] if panel != "average" else "average over objects"
+        axis.set_title(f"{title} ({runs_text} runs)" if panel != "average" else title, fontsize=10)
         axis.set_xlabel("contacts")
         axis.set_ylabel("RMSE [mm]")
         axis.grid(alpha=0.3)
     for axis in axes.ravel()[len(panels) :]:
         axis.axis("off")
     axes.ravel()[0].legend()
+    figure.suptitle("mean RMSE; band: ±1 sample std over runs (none for a single run)", fontsize=10)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
@@ -51,6 +57,7 @@ def plot_contact_locations(curves: Curves, height_maps_m: dict[str, np.ndarray],
                            path: Path, run: int = 0) -> Path:  # fmt: skip
     """Fig. 8: one run's contacts over each object's benchmark height map; a row per object, a column per agent."""
     plt = _pyplot()
+    labels = object_labels(curves.objects)
     rows, columns = len(curves.objects), len(curves.agents)
     figure, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 2.6 * rows), squeeze=False)
     for i, obj in enumerate(curves.objects):
@@ -64,7 +71,7 @@ def plot_contact_locations(curves: Curves, height_maps_m: dict[str, np.ndarray],
             if contacts:
                 xy = 1000 * contacts[min(run, len(contacts) - 1)]
                 axis.scatter(xy[:, 0], xy[:, 1], s=6, c="tab:red")
-            axis.set_title(f"{obj} · {agent}", fontsize=9)
+            axis.set_title(f"{labels[obj]} · {agent}", fontsize=9)
             axis.set_xticks([])
             axis.set_yticks([])
     figure.tight_layout()

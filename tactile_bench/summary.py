@@ -13,6 +13,16 @@ from pathlib import Path
 
 import numpy as np
 
+from tactile_bench.statistics import (
+    BOOTSTRAP_RESAMPLES,
+    BOOTSTRAP_SEED,
+    CONFIDENCE_LEVEL,
+    bootstrap_ci,
+    paired,
+    paired_wilcoxon_p,
+    sample_std,
+)
+
 CHECKPOINTS = (25, 50, 100, 150)
 AVERAGE = "average"
 
@@ -149,6 +159,19 @@ def _run_name(key: tuple[str, str, str]) -> str:
     return f"(object {obj!r}, agent {agent!r}, run {run})"
 
 
+MESH_SUFFIXES = (".obj", ".stl", ".urdf")
+
+
+def object_labels(objects: list[str]) -> dict[str, str]:
+    """How tables and plots name each object spec: a mesh file by its stem (``meshes/mug.obj`` -> ``mug``).
+
+    Two files with the same stem keep their whole spec, so that no two objects share a name.
+    """
+    stems = {obj: Path(obj).stem if obj.lower().endswith(MESH_SUFFIXES) else obj for obj in objects}
+    counts = Counter(stems.values())
+    return {obj: stem if counts[stem] == 1 else obj for obj, stem in stems.items()}
+
+
 def average_curves(curves: Curves, agent: str) -> np.ndarray | None:
     """Per run index, the RMSE curve averaged over objects: (n_runs, contacts + 1).
 
@@ -170,9 +193,48 @@ def _first_reaching(curve: np.ndarray, target_mm: float) -> int | None:
     return int(below[0]) + 1 if len(below) else None
 
 
-def summarise(curves: Curves, target_rmse_mm: float) -> dict:
-    """Per object and agent, and over objects: RMSE at the checkpoints, AUC, share on the object, cost to target."""
-    summary: dict = {"target_rmse_mm": target_rmse_mm, "objects": {}}
+def _per_run(curves: Curves, obj: str, agent: str, column: int) -> dict:
+    """RMSE at contact ``column`` by pairing key: run index for one object, (object, run) for the average row."""
+    if obj != AVERAGE:
+        key = (obj, agent)
+        return dict(zip(curves.run_ids[key].tolist(), curves.rmse_mm[key][:, column].tolist(), strict=True))
+    values = {}
+    for each in curves.objects:
+        key = (each, agent)
+        if key in curves.rmse_mm:
+            runs, column_mm = curves.run_ids[key].tolist(), curves.rmse_mm[key][:, column].tolist()
+            values.update({(each, run): value for run, value in zip(runs, column_mm, strict=True)})
+    return values
+
+
+def summarise(
+    curves: Curves, target_rmse_mm: float, reference: str | None = None, env_kwargs: dict | None = None
+) -> dict:
+    """Per object and agent, and over objects: RMSE at the checkpoints, AUC, share on the object, cost to target.
+
+    Every RMSE checkpoint has its mean, sample std (ddof = 1), 95 % bootstrap confidence interval
+    of the mean and, for agents other than ``reference``, the paired Wilcoxon p-value against
+    ``reference`` (:mod:`tactile_bench.statistics`). Runs are paired by run index (the seed) within
+    an object, by (object, run) in the average row. ``None`` stands where a statistic is undefined
+    (a single run, no reference).
+    """
+    if reference is not None and reference not in curves.agents:
+        raise ValueError(f"reference agent {reference!r} has no complete runs; agents: {', '.join(curves.agents)}")
+    summary: dict = {
+        "target_rmse_mm": target_rmse_mm,
+        "reference_agent": reference,
+        "statistics": {
+            "std": "sample standard deviation (ddof = 1)",
+            "ci95": f"{100 * CONFIDENCE_LEVEL:g} % BCa bootstrap interval of the mean (scipy.stats.bootstrap, "
+            f"{BOOTSTRAP_RESAMPLES} resamples, seed {BOOTSTRAP_SEED})",
+            "p_vs_reference": "two-sided Wilcoxon signed-rank test (scipy.stats.wilcoxon), runs paired by seed "
+            "within an object and by (object, seed) in the average row",
+        },
+        "env_kwargs": dict(env_kwargs or {}),
+        "object_specs": {},
+        "objects": {},
+    }
+    labels = object_labels(curves.objects)
     for obj in [*curves.objects, AVERAGE]:
         entry = {}
         for agent in curves.agents:
@@ -192,14 +254,23 @@ def summarise(curves: Curves, target_rmse_mm: float) -> dict:
                 continue
             contacts = rmse.shape[1] - 1
             stats = {"runs": len(rmse), "start_rmse_mm": float(rmse[:, 0].mean())}
+            compare = reference is not None and agent != reference
+            if obj != AVERAGE:
+                compare = compare and (obj, reference) in curves.rmse_mm
             for n in sorted({*CHECKPOINTS, contacts}):  # the final RMSE always, whatever the budget
                 if n <= contacts:
                     stats[f"rmse_at_{n}_mean"] = float(rmse[:, n].mean())
-                    stats[f"rmse_at_{n}_std"] = float(rmse[:, n].std())
+                    stats[f"rmse_at_{n}_std"] = sample_std(rmse[:, n])
+                    interval = bootstrap_ci(rmse[:, n])
+                    stats[f"rmse_at_{n}_ci95"] = None if interval is None else list(interval)
+                    if compare:
+                        mine, theirs = paired(_per_run(curves, obj, agent, n), _per_run(curves, obj, reference, n))
+                        stats[f"rmse_at_{n}_pairs"] = len(mine)
+                        stats[f"rmse_at_{n}_p_vs_reference"] = paired_wilcoxon_p(mine, theirs)
             # Area under the RMSE curve over contacts 0..N (trapezoids), in mm x contacts.
             area = np.trapezoid(rmse, axis=1) if hasattr(np, "trapezoid") else np.trapz(rmse, axis=1)
             stats["auc_mean"] = float(area.mean())
-            stats["auc_std"] = float(area.std())
+            stats["auc_std"] = sample_std(area)
             stats["on_object_fraction"] = float(on.mean())
             reach = [_first_reaching(curve, target_rmse_mm) for curve in rmse]
             reached = [r for r in reach if r is not None]
@@ -215,12 +286,25 @@ def summarise(curves: Curves, target_rmse_mm: float) -> dict:
             if decision is not None:
                 stats["decision_ms_median"] = float(np.median(decision))
             entry[agent] = stats
-        summary["objects"][obj] = entry
+        label = labels.get(obj, obj)
+        summary["objects"][label] = entry
+        if obj != AVERAGE:
+            summary["object_specs"][label] = obj
     return summary
 
 
+def _mean_and_spread(mean: float, std: float | None) -> str:
+    return f"{mean:.2f} ± {std:.2f}" if std is not None else f"{mean:.2f} ± n/a"
+
+
+def _p_value(p: float | None) -> str:
+    if p is None:
+        return "n/a"
+    return f"{p:.2g}" if p >= 1e-3 else f"{p:.1e}"
+
+
 def markdown_table(summary: dict) -> str:
-    """The summary as a Markdown table, one row per (object, agent)."""
+    """The summary as Markdown: the main table (mean ± sample std), then the confidence intervals and p-values."""
     sample = next(iter(next(iter(summary["objects"].values())).values()))
     checkpoints = sorted(
         int(key.split("_")[2]) for key in sample if key.startswith("rmse_at_") and key.endswith("_mean")
@@ -234,7 +318,7 @@ def markdown_table(summary: dict) -> str:
     for obj, entry in summary["objects"].items():
         for agent, stats in entry.items():
             cells = [obj, agent, str(stats["runs"])]
-            cells += [f"{stats[f'rmse_at_{n}_mean']:.2f} ± {stats[f'rmse_at_{n}_std']:.2f}" for n in checkpoints]
+            cells += [_mean_and_spread(stats[f"rmse_at_{n}_mean"], stats[f"rmse_at_{n}_std"]) for n in checkpoints]
             cells.append(f"{stats['auc_mean']:.0f}")
             cells.append(f"{100 * stats['on_object_fraction']:.0f} %")
             to_target = stats["contacts_to_target_mean"]
@@ -244,11 +328,38 @@ def markdown_table(summary: dict) -> str:
             total_time = stats.get("robot_time_total_s_mean")
             cells.append(f"{total_time:.0f}" if total_time is not None else "")
             lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("mean ± sample std (ddof = 1) over runs; n/a for a single run.")
+    lines.append("")
+    reference = summary.get("reference_agent")
+    header = ["object", "agent"] + [f"95 % CI @{n} [mm]" for n in checkpoints]
+    if reference is not None:
+        header += [f"p vs {reference} @{n}" for n in checkpoints]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for obj, entry in summary["objects"].items():
+        for agent, stats in entry.items():
+            cells = [obj, agent]
+            for n in checkpoints:
+                interval = stats[f"rmse_at_{n}_ci95"]
+                cells.append("n/a" if interval is None else f"[{interval[0]:.2f}, {interval[1]:.2f}]")
+            if reference is not None:
+                cells += [
+                    "ref." if agent == reference else _p_value(stats.get(f"rmse_at_{n}_p_vs_reference"))
+                    for n in checkpoints
+                ]
+            lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(
+        "95 % BCa bootstrap interval of the mean; p: two-sided Wilcoxon signed-rank test against the reference,"
+        " runs paired by seed (by object and seed in the average row)."
+    )
     return "\n".join(lines) + "\n"
 
 
-def write_summary(curves: Curves, out: Path, target_rmse_mm: float) -> dict:
-    summary = summarise(curves, target_rmse_mm)
+def write_summary(
+    curves: Curves, out: Path, target_rmse_mm: float, reference: str | None = None, env_kwargs: dict | None = None
+) -> dict:
+    summary = summarise(curves, target_rmse_mm, reference, env_kwargs)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "summary.md").write_text(markdown_table(summary))
     return summary

@@ -1,0 +1,38 @@
+"""``--env-kwargs KEY=VALUE ...``: environment arguments from the command line, read as literals only."""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Sequence
+from typing import Any
+
+#: Env arguments the benchmark sets itself (``--objects``, ``--contacts``) or that make no sense in it.
+RESERVED = ("object", "max_contacts", "render_mode")
+
+
+def parse_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
+    """``["contact_noise_m=0.001", "contact_report=fingertip"]`` -> ``{"contact_noise_m": 0.001, ...}``.
+
+    A value is a Python literal (number, bool, None, string in quotes, tuple, list, dict) read by
+    ``ast.literal_eval``, which runs no code; a bare word that is not a literal is taken as a
+    string (``contact_report=fingertip``). Raises ValueError naming the bad item.
+    """
+    kwargs: dict[str, Any] = {}
+    for item in items:
+        key, equals, text = item.partition("=")
+        key = key.strip()
+        if not equals or not key.isidentifier():
+            raise ValueError(f"--env-kwargs takes KEY=VALUE items with KEY an argument name, got {item!r}")
+        if key in RESERVED:
+            raise ValueError(f"--env-kwargs: {key} is set by the benchmark itself (allowed: any other env argument)")
+        if key in kwargs:
+            raise ValueError(f"--env-kwargs: {key} is given twice")
+        try:
+            kwargs[key] = ast.literal_eval(text.strip())
+        except (ValueError, SyntaxError):
+            if not text.strip().replace("-", "_").isidentifier():
+                raise ValueError(
+                    f"--env-kwargs: the value of {key} must be a Python literal or a bare word, got {text!r}"
+                ) from None
+            kwargs[key] = text.strip()
+    return kwargs
