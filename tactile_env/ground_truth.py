@@ -52,7 +52,7 @@ import numpy as np
 
 from tactile_env import disk_cache
 from tactile_env.disk_cache import default_cache_dir
-from tactile_env.finger import Finger
+from tactile_env.finger import CONTACT_REPORTS, Finger
 from tactile_env.reconstruction import natural_neighbour, padding_points
 from tactile_env.workspace import Workspace, scan_grid_xy_m
 
@@ -85,11 +85,12 @@ class GroundTruth:
             array.flags.writeable = False
 
 
-def cache_key(object_key: str, finger: Finger, spacing_m: float) -> str:
+def cache_key(object_key: str, finger: Finger, spacing_m: float, contact_report: str = "surface") -> str:
     """A hash of everything the benchmark surface depends on."""
     description = {
         "version": GROUND_TRUTH_VERSION,
         "object": object_key,
+        "contact_report": contact_report,
         "finger": dataclasses.asdict(finger.config),
         # The geometry actually simulated, so a change of how it is built also invalidates the cache.
         "finger_geometry": hashlib.sha1(np.round(finger.hull_vertices_m, 9).tobytes()).hexdigest(),
@@ -105,6 +106,7 @@ def ground_truth(
     spacing_m: float = 0.0025,
     cache_dir: Path | None = None,
     cache_max_bytes: int | None = None,
+    contact_report: str = "surface",
 ) -> GroundTruth:
     """The benchmark surface of the object now in the finger's scene; from the cache when it is there.
 
@@ -115,13 +117,18 @@ def ground_truth(
         cache_dir: disk cache folder; None for :func:`default_cache_dir`.
         cache_max_bytes: bound on the disk cache's scans [bytes]; None for
             ``$TACTILE_ENV_CACHE_MAX_BYTES`` or 1 GB.
+        contact_report: how the scan's contacts are reported, a key of
+            :data:`tactile_env.finger.CONTACT_REPORTS`: the benchmark is scanned the way the
+            episode's contacts are reported, so that it stays "the best the robot can do".
 
     Raises:
         ValueError, TypeError: ``cache_max_bytes`` or ``$TACTILE_ENV_CACHE_MAX_BYTES`` is not a
             non-negative integer (checked before any scan, so a bad setting costs nothing).
     """
     limit_bytes = disk_cache.max_bytes(cache_max_bytes)
-    key = cache_key(object_key, finger, spacing_m)
+    if contact_report not in CONTACT_REPORTS:
+        raise ValueError(f"contact_report must be one of {list(CONTACT_REPORTS)}, got {contact_report!r}")
+    key = cache_key(object_key, finger, spacing_m, contact_report)
     with _MEMORY_CACHE_LOCK:
         truth = _MEMORY_CACHE.get(key)
         if truth is not None:
@@ -130,7 +137,7 @@ def ground_truth(
     path = (cache_dir or default_cache_dir()) / f"ground_truth_{key}.npz"
     truth = _load(path, finger.workspace, spacing_m)
     if truth is None:
-        truth = compute_ground_truth(finger, spacing_m)
+        truth = compute_ground_truth(finger, spacing_m, contact_report)
         _store(path, truth, limit_bytes)
     with _MEMORY_CACHE_LOCK:
         _MEMORY_CACHE[key] = truth
@@ -160,13 +167,17 @@ def clear_cache(cache_dir: Path | None = None) -> int:
     return disk_cache.remove_files(cache_dir or default_cache_dir(), _FILE_GLOB)
 
 
-def compute_ground_truth(finger: Finger, spacing_m: float) -> GroundTruth:
-    """Scan the object with noise-free taps on the grid and interpolate onto the query grid."""
+def compute_ground_truth(finger: Finger, spacing_m: float, contact_report: str = "surface") -> GroundTruth:
+    """Scan the object with noise-free taps on the grid and interpolate onto the query grid.
+
+    ``contact_report`` (:data:`tactile_env.finger.CONTACT_REPORTS`) picks which position of each
+    tap is the scan's contact: the touched surface point, or the fingertip at detection.
+    """
     workspace = finger.workspace
     nodes = scan_grid_xy_m(workspace, spacing_m)
     results = [finger.tap(node) for node in nodes]
     finger.reset_hand()
-    contacts = np.array([r.contact_m for r in results])
+    contacts = np.array([r.reported_m(contact_report) for r in results])
     on_object = np.array([r.on_object for r in results])
     padding = padding_points(workspace.low_xy_m, workspace.high_xy_m)
     sites = np.vstack([padding, contacts[:, :2]])

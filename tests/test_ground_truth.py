@@ -53,7 +53,7 @@ def _fake_truth(workspace, spacing_m):
     return gt.GroundTruth(contacts, nodes[:, 0] > 0.05, surface, spacing_m)
 
 
-def _fake_scan(finger, spacing_m):
+def _fake_scan(finger, spacing_m, contact_report="surface"):
     return _fake_truth(finger.workspace, spacing_m)
 
 
@@ -270,7 +270,7 @@ def test_a_bad_cache_bound_in_the_environment_is_refused_before_any_scan(tmp_pat
     finger, _ = scene
     monkeypatch.setenv("TACTILE_ENV_CACHE_MAX_BYTES", setting)
 
-    def no_scan(finger, spacing_m):
+    def no_scan(finger, spacing_m, contact_report="surface"):
         raise AssertionError("scanned despite a bad setting")
 
     monkeypatch.setattr(gt, "compute_ground_truth", no_scan)
@@ -327,3 +327,17 @@ def test_default_cache_dir_follows_the_environment(monkeypatch, tmp_path):
     assert gt.default_cache_dir() == tmp_path
     monkeypatch.delenv("TACTILE_ENV_CACHE_DIR")
     assert gt.default_cache_dir() == Path.home() / ".cache" / "tactile_env"
+
+
+def test_the_scan_is_reported_the_way_the_episode_is(scene):
+    """contact_report="fingertip": the scan's contacts are the fingertip positions, and the key differs."""
+    finger, _ = scene
+    surface = gt.compute_ground_truth(finger, REAL_SPACING_M, "surface")
+    fingertip = gt.compute_ground_truth(finger, REAL_SPACING_M, "fingertip")
+    nodes = scan_grid_xy_m(finger.workspace, REAL_SPACING_M)
+    np.testing.assert_allclose(fingertip.grid_contacts_m[:, :2], nodes, atol=1e-12)
+    assert not np.allclose(surface.grid_contacts_m[:, :2], nodes, atol=1e-4)  # beside walls the two differ
+    keys = {gt.cache_key("k", finger, REAL_SPACING_M, report) for report in ("surface", "fingertip")}
+    assert len(keys) == 2
+    with pytest.raises(ValueError, match="contact_report must be one of"):
+        gt.ground_truth(finger, "k", REAL_SPACING_M, contact_report="kinematics")
