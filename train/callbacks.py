@@ -1,8 +1,11 @@
-"""Evaluation of a policy on held-out objects, during training and after."""
+"""Callbacks of a training run: stopping on SIGINT/SIGTERM, and evaluation on held-out objects."""
 
 from __future__ import annotations
 
 import csv
+import signal
+import sys
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -13,6 +16,67 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 import tactile_env
 from train.config import ENV_ID
+
+#: The signals that stop a training run cleanly (Ctrl-C, and what schedulers and ``kill`` send).
+STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopOnSignal(BaseCallback):
+    """Ends training at the next env step once SIGINT or SIGTERM has arrived.
+
+    Used as a context manager, it replaces the handlers of :data:`STOP_SIGNALS` (in the main
+    thread only, where Python runs signal handlers) by one that only notes the signal, and
+    restores the previous handlers on exit. The training loop then stops at its next step, and
+    the caller saves the model: at most the rollout under way is lost, never an update. A second
+    signal raises KeyboardInterrupt at once, for a run that should die without saving.
+
+    Attributes:
+        signal_received_: the first signal received (a :class:`signal.Signals`), else None.
+    """
+
+    def __init__(self, verbose: int = 1) -> None:
+        super().__init__(verbose)
+        self.signal_received_: signal.Signals | None = None
+        self._previous: dict[signal.Signals, Any] = {}
+        self._reported = False
+
+    @property
+    def exit_status(self) -> int:
+        """The shell's status for a process ended by the signal received: 130 for SIGINT, 143 for SIGTERM."""
+        if self.signal_received_ is None:
+            raise ValueError("no signal has been received")
+        return 128 + int(self.signal_received_)
+
+    def __enter__(self) -> StopOnSignal:
+        if threading.current_thread() is threading.main_thread():
+            for signum in STOP_SIGNALS:
+                self._previous[signum] = signal.signal(signum, self._note)
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous = {}
+
+    def _note(self, signum: int, frame: object) -> None:
+        # No printing here: the handler may interrupt a write to the same stream (the progress bar).
+        if self.signal_received_ is not None:
+            raise KeyboardInterrupt(f"second {signal.Signals(signum).name}: stopped without saving")
+        self.signal_received_ = signal.Signals(signum)
+
+    def _on_step(self) -> bool:
+        if self.signal_received_ is None:
+            return True
+        if self.verbose and not self._reported:
+            print(
+                f"{self.signal_received_.name} at {self.num_timesteps} steps: stopping and saving a checkpoint "
+                "(send it again to stop without saving)",
+                file=sys.stderr,
+                flush=True,
+            )
+            self._reported = True
+        return False
+
 
 #: observation -> action (2,), e.g. ``lambda obs: model.predict(obs, deterministic=True)[0]``.
 Policy = Callable[[Mapping[str, np.ndarray]], np.ndarray]
@@ -45,7 +109,8 @@ class HeldOutEvalCallback(BaseCallback):
     evaluation: timesteps, the mean final RMSE, then one column per object) into ``out_dir``.
     An existing history there is continued (a resumed run), up to the
     model's ``num_timesteps``. The policy is evaluated when
-    training starts (if the history is empty) and when it ends, so the curve has both ends.
+    training starts (if the history is empty) and when it ends, so the curve has both ends;
+    once ``stop`` has received a signal no evaluation starts, so that the run exits quickly.
 
     Arguments:
         objects: env object specs never trained on (test-family shapes, the paper's objects).
@@ -53,6 +118,7 @@ class HeldOutEvalCallback(BaseCallback):
         eval_freq: env steps (all envs together) between evaluations.
         out_dir: the run directory.
         seed: the seed of every evaluation episode.
+        stop: the run's :class:`StopOnSignal`, if any.
     """
 
     def __init__(
@@ -63,6 +129,7 @@ class HeldOutEvalCallback(BaseCallback):
         out_dir: Path,
         seed: int = 0,
         verbose: int = 1,
+        stop: StopOnSignal | None = None,
     ) -> None:
         super().__init__(verbose)
         if not objects:
@@ -72,6 +139,7 @@ class HeldOutEvalCallback(BaseCallback):
         self.eval_freq = int(eval_freq)
         self.out_dir = Path(out_dir)
         self.seed = seed
+        self.stop = stop
         self.timesteps_: list[int] = []
         self.final_rmse_: list[np.ndarray] = []
         self.start_rmse_: np.ndarray | None = None
@@ -97,19 +165,22 @@ class HeldOutEvalCallback(BaseCallback):
                 self.final_rmse_ = list(data["final_rmse"][kept])
                 self.start_rmse_ = data["start_rmse"]
 
+    def _stopping(self) -> bool:
+        return self.stop is not None and self.stop.signal_received_ is not None
+
     def _on_training_start(self) -> None:
-        if not self.timesteps_:
+        if not self.timesteps_ and not self._stopping():
             self.evaluate()
         self._next_eval = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
 
     def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next_eval:
+        if self.num_timesteps >= self._next_eval and not self._stopping():
             self.evaluate()
             self._next_eval = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
         return True
 
     def _on_training_end(self) -> None:
-        if not self.timesteps_ or self.timesteps_[-1] != self.num_timesteps:
+        if (not self.timesteps_ or self.timesteps_[-1] != self.num_timesteps) and not self._stopping():
             self.evaluate()
         self._env.close()
 

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import shlex
+import sys
 from collections.abc import Sequence
 
 import numpy as np
 
 from tactile_env.objects import make_object
 from tactile_env.workspace import Workspace
+from train.checkpoints import NothingToResumeError
 from train.config import ALGOS, DEFAULT_EVAL_OBJECTS, TrainConfig, object_specs, resolve
-from train.run import read_config, train
+from train.run import TrainingInterruptedError, read_config, train
 
 #: Options that a resumed run takes from its config.yml and that may not be given with --resume.
 RESUME_FIXED = ("objects", "n_envs", "seed", "max_contacts", "config")
@@ -80,9 +83,18 @@ def parser() -> argparse.ArgumentParser:
         help="held-out objects of the evaluation, comma-separated (default: random-test:0-4 and the six paper objects)",
     )
     p.add_argument("--eval-freq", type=non_negative_int, default=10_000, help="env steps between evaluations; 0: none")
-    p.add_argument("--checkpoint-freq", type=positive_int, default=10_000, help="env steps between checkpoints")
+    p.add_argument(
+        "--checkpoint-freq",
+        type=positive_int,
+        help="env steps between checkpoints (default: min(10000, max(timesteps // 10, one rollout)); "
+        "SIGINT or SIGTERM also saves one before exiting)",
+    )
     p.add_argument("--torch-threads", type=positive_int, default=1, help="torch threads of the learner (default 1)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its newest readable checkpoint (else its model.zip)",
+    )
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar (logs, CI)")
     return p
 
@@ -126,8 +138,19 @@ def resumed_config(args: argparse.Namespace, p: argparse.ArgumentParser) -> Trai
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    """Train; SIGINT or SIGTERM saves a checkpoint and exits with status 130 or 143."""
     p = parser()
     args = p.parse_args(argv)
     config = resumed_config(args, p) if args.resume else config_from_args(args, p)
-    model = train(config, args.out, resume=args.resume, progress_bar=not args.no_progress_bar)
-    print(f"saved {args.out}/model.zip after {model.num_timesteps} steps")
+    try:
+        model = train(config, args.out, resume=args.resume, progress_bar=not args.no_progress_bar)
+    except (NothingToResumeError, FileExistsError) as error:
+        p.error(str(error))
+    except TrainingInterruptedError as stopped:
+        print(
+            f"stopped by {stopped.signal_name} after {stopped.num_timesteps} steps; saved {stopped.checkpoint}\n"
+            f"continue with: python -m train --out {shlex.quote(str(args.out))} --resume",
+            file=sys.stderr,
+        )
+        sys.exit(stopped.exit_status)
+    print(f"saved {args.out}/model.zip and {args.out}/policy.pt after {model.num_timesteps} steps")

@@ -10,19 +10,23 @@ A hyperparameter file is YAML keyed by env id, as rl-zoo3 keeps them::
       policy_kwargs: "dict(features_extractor_class=get_class_by_name('train.features.TactileExtractor'))"
       env_kwargs: {max_contacts: 150}
 
-``policy_kwargs`` is either a string, evaluated as rl-zoo3 does (names available:
-``dict``, ``nn``, ``get_class_by_name`` and the extractor classes ``TactileExtractor``,
-``CombinedExtractor``), or a mapping whose ``features_extractor_class`` is a name of
-:data:`train.features.FEATURE_EXTRACTORS` (``tactile``, ``combined``) or a dotted class path
-and whose ``activation_fn`` is a name of :data:`ACTIVATIONS`. The file's strings are kept
-as they are in the run's ``config.yml``; they are resolved into objects only when the model
-is built (:func:`algo_kwargs`).
+``policy_kwargs`` is either an rl-zoo3 string or a mapping. rl-zoo3 ``eval``-s its strings;
+here :func:`read_policy_kwargs_string` reads them with :mod:`ast` and accepts data only
+(``dict(key=value, ...)``, ``{...}``, lists, tuples, numbers, strings, True/False/None) plus
+three kinds of names: ``nn.<Activation>`` for the classes of :data:`ACTIVATIONS`,
+``get_class_by_name('<path>')`` for the paths of :data:`EXTRACTOR_CLASS_PATHS`, and the
+extractor classes ``TactileExtractor``, ``CombinedExtractor``. Nothing else can be reached
+(``get_class_by_name('os.system')`` is refused), so a hyperparameter file runs no code. A
+mapping's ``features_extractor_class`` is a name of :data:`train.features.FEATURE_EXTRACTORS`
+(``tactile``, ``combined``) or one of those class paths, its ``activation_fn`` a name of
+:data:`ACTIVATIONS`. The file's strings are kept as they are in the run's ``config.yml``; they
+are resolved into objects only when the model is built (:func:`algo_kwargs`).
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
-import importlib
 import inspect
 import re
 from collections.abc import Callable, Mapping
@@ -44,8 +48,25 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 #: The algorithms ``--algo`` accepts.
 ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 
-#: Names a mapping ``policy_kwargs`` may give as ``activation_fn``.
-ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU}
+#: The activations a ``policy_kwargs`` may name: ``activation_fn: tanh`` in a mapping, ``nn.Tanh`` in a string.
+ACTIVATIONS: dict[str, type[nn.Module]] = {
+    "relu": nn.ReLU,
+    "tanh": nn.Tanh,
+    "elu": nn.ELU,
+    "leaky_relu": nn.LeakyReLU,
+    "gelu": nn.GELU,
+    "silu": nn.SiLU,
+    "selu": nn.SELU,
+    "sigmoid": nn.Sigmoid,
+}
+
+#: The only classes ``get_class_by_name`` reaches: this project's feature extractors, by dotted path.
+EXTRACTOR_CLASS_PATHS: dict[str, type] = {
+    f"{cls.__module__}.{cls.__qualname__}": cls for cls in FEATURE_EXTRACTORS.values()
+}
+
+#: Most env steps between two checkpoints when ``checkpoint_freq`` is left to its default.
+MAX_DEFAULT_CHECKPOINT_FREQ = 10_000
 
 #: Keys of a hyperparameter file that are not arguments of the algorithm.
 RUN_KEYS = ("n_timesteps", "n_envs", "env_kwargs", "policy")
@@ -87,7 +108,8 @@ class TrainConfig:
         config_file: where ``hyperparams`` came from.
         eval_objects: held-out objects of the evaluation callback; empty for none.
         eval_freq: env steps between evaluations; 0 for none.
-        checkpoint_freq: env steps between checkpoints.
+        checkpoint_freq: env steps between checkpoints; ``None`` (the default) scales it to the
+            run, see :attr:`checkpoint_interval_steps`.
         torch_threads: threads of torch in the training process.
     """
 
@@ -101,15 +123,17 @@ class TrainConfig:
     config_file: str = ""
     eval_objects: tuple[str, ...] = DEFAULT_EVAL_OBJECTS
     eval_freq: int = 10_000
-    checkpoint_freq: int = 10_000
+    checkpoint_freq: int | None = None
     torch_threads: int = 1
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
-        for name in ("max_contacts", "n_envs", "timesteps", "checkpoint_freq", "torch_threads"):
+        for name in ("max_contacts", "n_envs", "timesteps", "torch_threads"):
             check_positive(name, getattr(self, name))
+        if self.checkpoint_freq is not None:
+            check_positive("checkpoint_freq", self.checkpoint_freq)
         for name in ("seed", "eval_freq"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
@@ -129,6 +153,25 @@ class TrainConfig:
     @property
     def algo_class(self) -> type[BaseAlgorithm]:
         return ALGOS[self.algo]
+
+    @property
+    def rollout_steps(self) -> int:
+        """Env steps (all envs together) between two updates of an on-policy algorithm (PPO's
+        ``n_steps * n_envs``); ``n_envs`` for an off-policy one, which may update at every step."""
+        parameters = inspect.signature(self.algo_class.__init__).parameters
+        if "n_steps" not in parameters:
+            return self.n_envs
+        return int(self.hyperparams.get("n_steps", parameters["n_steps"].default)) * self.n_envs
+
+    @property
+    def checkpoint_interval_steps(self) -> int:
+        """Env steps between checkpoints: ``checkpoint_freq``, else
+        ``min(10 000, max(timesteps // 10, rollout_steps))``: about ten checkpoints per run, never
+        more than one per update (the model only changes then) and never fewer than one per
+        10 000 steps. A 1024-step run of ``ppo.yml`` (512-step rollouts) saves one at 512 steps."""
+        if self.checkpoint_freq is not None:
+            return self.checkpoint_freq
+        return min(MAX_DEFAULT_CHECKPOINT_FREQ, max(self.timesteps // 10, self.rollout_steps))
 
     def make_env_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of every training env (the object comes from ``objects``)."""
@@ -203,11 +246,78 @@ def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict[str, Any]:
 
 
 def get_class_by_name(name: str) -> type:
-    """The class at dotted path ``name`` ("package.module.Class")."""
-    module_name, _, class_name = name.rpartition(".")
-    if not module_name:
-        raise ValueError(f"expected a dotted class path such as 'train.features.TactileExtractor', got {name!r}")
-    return getattr(importlib.import_module(module_name), class_name)
+    """The feature extractor at dotted path ``name``; only :data:`EXTRACTOR_CLASS_PATHS` are reachable.
+
+    rl-zoo3's namesake imports any module; this one imports nothing, so that a config cannot
+    name ``os.system`` or a module whose import runs code.
+    """
+    if not isinstance(name, str) or name not in EXTRACTOR_CLASS_PATHS:
+        raise ValueError(
+            f"get_class_by_name reaches only the feature extractors {', '.join(map(repr, EXTRACTOR_CLASS_PATHS))}, "
+            f"got {name!r}"
+        )
+    return EXTRACTOR_CLASS_PATHS[name]
+
+
+#: The bare names an rl-zoo3 ``policy_kwargs`` string may use (rl-zoo3 has them in scope too).
+_STRING_NAMES: dict[str, type] = {cls.__name__: cls for cls in FEATURE_EXTRACTORS.values()}
+_NN_ACTIVATIONS: dict[str, type[nn.Module]] = {cls.__name__: cls for cls in ACTIVATIONS.values()}
+_ALLOWED_IN_STRINGS = (
+    "dict(key=value, ...) and {'key': value} mappings, lists, tuples, numbers, strings, True, False, None, "
+    f"nn.<activation> ({', '.join(_NN_ACTIVATIONS)}), get_class_by_name('<path>') with a path of "
+    f"{', '.join(EXTRACTOR_CLASS_PATHS)}, and the names {', '.join(_STRING_NAMES)}"
+)
+
+
+def read_policy_kwargs_string(text: str) -> Any:
+    """The value of an rl-zoo3 ``policy_kwargs`` string, read without evaluating it.
+
+    Only data and the names listed in the module docstring are accepted; anything else (a call
+    of another function, an attribute walk such as ``().__class__``, ``__import__``, a lambda,
+    an operator other than a sign) is a ValueError that says what is allowed.
+    """
+    try:
+        tree = ast.parse(text, mode="eval")
+    except (SyntaxError, ValueError, RecursionError) as error:
+        raise ValueError(f"policy_kwargs {text!r} is not an expression: {error}") from None
+    return _read_node(tree.body, text)
+
+
+def _read_node(node: ast.expr, text: str) -> Any:
+    if isinstance(node, ast.Constant) and (node.value is None or isinstance(node.value, bool | int | float | str)):
+        return node.value
+    if (
+        isinstance(node, ast.UnaryOp)
+        and isinstance(node.op, ast.USub | ast.UAdd)
+        and isinstance(node.operand, ast.Constant)
+        and isinstance(node.operand.value, int | float)
+        and not isinstance(node.operand.value, bool)
+    ):
+        return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+    if isinstance(node, ast.List | ast.Tuple) and not any(isinstance(e, ast.Starred) for e in node.elts):
+        values = [_read_node(element, text) for element in node.elts]
+        return values if isinstance(node, ast.List) else tuple(values)
+    if isinstance(node, ast.Dict) and all(
+        isinstance(key, ast.Constant) and isinstance(key.value, str) for key in node.keys
+    ):
+        return {key.value: _read_node(value, text) for key, value in zip(node.keys, node.values, strict=True)}
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+        if node.func.id == "dict" and not node.args and all(keyword.arg is not None for keyword in node.keywords):
+            return {keyword.arg: _read_node(keyword.value, text) for keyword in node.keywords}
+        if (
+            node.func.id == "get_class_by_name"
+            and not node.keywords
+            and len(node.args) == 1
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+        ):
+            return get_class_by_name(node.args[0].value)
+    nn_attribute = isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "nn"
+    if nn_attribute and node.attr in _NN_ACTIVATIONS:
+        return _NN_ACTIVATIONS[node.attr]
+    if isinstance(node, ast.Name) and node.id in _STRING_NAMES:
+        return _STRING_NAMES[node.id]
+    raise ValueError(f"policy_kwargs {text!r}: {ast.unparse(node)!r} is not allowed; allowed: {_ALLOWED_IN_STRINGS}")
 
 
 def resolve_policy_kwargs(value: str | Mapping[str, Any] | None) -> dict[str, Any]:
@@ -215,25 +325,20 @@ def resolve_policy_kwargs(value: str | Mapping[str, Any] | None) -> dict[str, An
     if value is None:
         return {}
     if isinstance(value, str):
-        names: dict[str, Any] = {"dict": dict, "nn": nn, "get_class_by_name": get_class_by_name}
-        names.update({cls.__name__: cls for cls in FEATURE_EXTRACTORS.values()})
-        try:
-            value = eval(value, {"__builtins__": {}}, names)  # rl-zoo3 evaluates these strings too
-        except Exception as error:
-            raise ValueError(f"could not evaluate policy_kwargs {value!r}: {error}") from error
+        value = read_policy_kwargs_string(value)
     if not isinstance(value, Mapping):
-        raise ValueError(f"policy_kwargs must be a mapping or a string that evaluates to one, got {value!r}")
+        raise ValueError(f"policy_kwargs must be a mapping or a string that reads as one, got {value!r}")
     kwargs = dict(value)
     extractor = kwargs.get("features_extractor_class")
     if isinstance(extractor, str):
         if extractor in FEATURE_EXTRACTORS:
             kwargs["features_extractor_class"] = FEATURE_EXTRACTORS[extractor]
-        elif "." in extractor:
-            kwargs["features_extractor_class"] = get_class_by_name(extractor)
+        elif extractor in EXTRACTOR_CLASS_PATHS:
+            kwargs["features_extractor_class"] = EXTRACTOR_CLASS_PATHS[extractor]
         else:
             raise ValueError(
-                f"features_extractor_class must be one of {', '.join(FEATURE_EXTRACTORS)} or a dotted class path, "
-                f"got {extractor!r}"
+                f"features_extractor_class must be one of {', '.join(FEATURE_EXTRACTORS)} or a class path of "
+                f"{', '.join(EXTRACTOR_CLASS_PATHS)}, got {extractor!r}"
             )
     activation = kwargs.get("activation_fn")
     if isinstance(activation, str):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -45,14 +46,23 @@ class ObjectSampler(gym.Wrapper):
 
 
 def make_env_fn(
-    specs: Sequence[str], env_kwargs: dict[str, Any], monitor_path: Path | None = None, append: bool = False
+    specs: Sequence[str],
+    env_kwargs: dict[str, Any],
+    monitor_path: Path | None = None,
+    append: bool = False,
+    in_worker: bool = False,
 ) -> Callable[[], gym.Env]:
     """A picklable constructor of one training env (for SubprocVecEnv's workers).
 
     ``append`` continues an existing monitor file (a resumed run) instead of replacing it.
+    ``in_worker``: the constructor runs in a worker process, which then ignores SIGINT.
     """
 
     def make() -> gym.Env:
+        if in_worker:
+            # Ctrl-C reaches the whole process group: the main process alone stops the run (and
+            # closes the workers); a worker that died of KeyboardInterrupt would break the env first.
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         tactile_env.register_envs()
         env = gym.make(ENV_ID, object=specs[0], **env_kwargs)
         if len(specs) > 1:
@@ -78,7 +88,7 @@ def make_vec_env(
     if monitor_dir is not None:
         monitor_dir.mkdir(parents=True, exist_ok=True)
     fns = [
-        make_env_fn(specs, env_kwargs, None if monitor_dir is None else monitor_dir / f"env_{rank}", append)
+        make_env_fn(specs, env_kwargs, None if monitor_dir is None else monitor_dir / f"env_{rank}", append, n_envs > 1)
         for rank in range(n_envs)
     ]
     if n_envs == 1:

@@ -4,16 +4,18 @@
 
 - ``config.yml``: the resolved :class:`~train.config.TrainConfig` (seed included) and, under
   ``provenance``, the tactile_env, stable-baselines3 and torch versions, the git commit and the
-  command line (each ``--resume`` appends its own to ``resumes``);
-- ``model.zip``: the final model (``PPO.load`` / ``SAC.load``, or :class:`agents.learned.LearnedAgent`);
-- ``checkpoints/model_<steps>_steps.zip``: periodic checkpoints, the last of which ``--resume`` continues;
+  command line (each ``--resume`` appends its own to ``resumes``, once its checkpoint has loaded);
+- ``model.zip``: the final model (``PPO.load`` / ``SAC.load``), a trusted file for resuming;
+- ``policy.pt`` and ``policy.json``: the final policy in the format that runs no code when
+  loaded (:mod:`train.policy_file`), what :class:`agents.learned.LearnedAgent` should load;
+- ``checkpoints/model_<steps>_steps.zip``: periodic checkpoints, one at the end, and one when
+  SIGINT or SIGTERM stops the run; ``--resume`` continues the newest readable one;
 - ``evaluations.npz`` / ``evaluations.csv``: the held-out curve (:class:`~train.callbacks.HeldOutEvalCallback`);
 - ``monitor/env_<i>.monitor.csv``: every training episode's return, length and final RMSE.
 """
 
 from __future__ import annotations
 
-import re
 import shlex
 import subprocess
 import sys
@@ -23,15 +25,46 @@ import stable_baselines3
 import torch as th
 import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv
 
 import tactile_env
-from train.callbacks import HeldOutEvalCallback
+from tactile_env.disk_cache import write_atomically
+from train.callbacks import HeldOutEvalCallback, StopOnSignal
+from train.checkpoints import (
+    FINAL_MODEL,
+    CheckpointEvery,
+    NothingToResumeError,
+    checkpoint_path,
+    checkpoints,
+    load_newest_readable,
+    resume_candidates,
+    save_model,
+)
 from train.config import TrainConfig, algo_kwargs, object_specs
 from train.envs import make_vec_env
+from train.policy_file import save_policy
 
-CHECKPOINT_PREFIX = "model"
-_CHECKPOINT = re.compile(rf"{CHECKPOINT_PREFIX}_(\d+)_steps\.zip")
+#: The weights-only policy written beside model.zip.
+FINAL_POLICY = "policy.pt"
+
+
+class TrainingInterruptedError(Exception):
+    """A run stopped by SIGINT or SIGTERM, after its model was saved as a checkpoint.
+
+    Attributes:
+        signal_name: "SIGINT" or "SIGTERM".
+        exit_status: the shell's status for it, 128 + the signal number (130, 143).
+        checkpoint: the checkpoint written.
+        num_timesteps: the env steps it holds.
+    """
+
+    def __init__(self, signal_name: str, exit_status: int, checkpoint: Path, num_timesteps: int) -> None:
+        super().__init__(f"{signal_name} after {num_timesteps} steps: saved {checkpoint}")
+        self.signal_name = signal_name
+        self.exit_status = exit_status
+        self.checkpoint = checkpoint
+        self.num_timesteps = num_timesteps
 
 
 def git_commit(cwd: Path | None = None) -> str:
@@ -63,8 +96,8 @@ def write_config(out_dir: Path, config: TrainConfig, resumed_from: Path | None =
             previous = yaml.safe_load(stream)
         data["provenance"] = previous.get("provenance", {})
         data["resumes"] = [*previous.get("resumes", []), {**provenance(), "from": str(resumed_from)}]
-    with path.open("w") as stream:
-        yaml.safe_dump(data, stream, sort_keys=False)
+    text = yaml.safe_dump(data, sort_keys=False)
+    write_atomically(path, lambda stream: stream.write(text.encode()))
 
 
 def read_config(out_dir: Path) -> TrainConfig:
@@ -76,76 +109,89 @@ def read_config(out_dir: Path) -> TrainConfig:
         return TrainConfig.from_dict(yaml.safe_load(stream))
 
 
-def latest_checkpoint(out_dir: Path) -> Path | None:
-    """The checkpoint of ``out_dir`` with the most steps, or None."""
-    found = [
-        (int(m.group(1)), p)
-        for p in (Path(out_dir) / "checkpoints").glob("*.zip")
-        if (m := _CHECKPOINT.fullmatch(p.name))
-    ]
-    return max(found)[1] if found else None
-
-
 def train(
     config: TrainConfig, out_dir: str | Path, *, resume: bool = False, progress_bar: bool = True, verbose: int = 1
 ) -> BaseAlgorithm:
     """Train (or, with ``resume``, continue up to ``config.timesteps``) and save into ``out_dir``.
 
-    A fresh run refuses a directory that already holds a model or checkpoints; a resumed one
-    loads the latest checkpoint (else ``model.zip``) and keeps its ``num_timesteps``.
+    A fresh run refuses a directory that already holds a model or checkpoints. A resumed one
+    loads the newest readable checkpoint (else ``model.zip``; each unreadable file is skipped
+    with a warning that names it) and keeps its ``num_timesteps``; ``config.yml`` is written
+    only once the model is built or loaded. SIGINT and SIGTERM stop the run at its next env
+    step: the model is saved as a checkpoint and :class:`TrainingInterruptedError` raised.
+
+    Raises:
+        NothingToResumeError: ``resume`` without a readable checkpoint or model.zip.
+        FileExistsError: a fresh run into a directory that holds one.
+        TrainingInterruptedError: SIGINT or SIGTERM, after the checkpoint is saved.
     """
     out_dir = Path(out_dir)
-    start_from = None
-    if resume:
-        final = out_dir / "model.zip"
-        start_from = latest_checkpoint(out_dir) or (final if final.is_file() else None)
-        if start_from is None:
-            raise FileNotFoundError(f"nothing to resume in {out_dir}: no checkpoints/*.zip and no model.zip")
-    elif (out_dir / "model.zip").exists() or latest_checkpoint(out_dir) is not None:
+    candidates = resume_candidates(out_dir) if resume else []
+    if resume and not candidates:
+        raise NothingToResumeError(
+            f"nothing to resume in {out_dir}: no {checkpoint_path(out_dir, 0).parent}/model_<steps>_steps.zip "
+            f"and no {FINAL_MODEL}"
+        )
+    if not resume and ((out_dir / FINAL_MODEL).exists() or checkpoints(out_dir)):
         raise FileExistsError(f"{out_dir} already holds a run; pass --resume to continue it or choose another --out")
     out_dir.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(config.torch_threads)
-    write_config(out_dir, config, start_from)
 
-    env = make_vec_env(
-        object_specs(config.objects), config.make_env_kwargs(), config.n_envs, out_dir / "monitor", append=resume
-    )
-    try:
-        if start_from is None:
-            model = config.algo_class(env=env, verbose=0, **algo_kwargs(config))
-        else:
-            model = config.algo_class.load(start_from, env=env, device="cpu")
-            if verbose:
-                print(f"resuming from {start_from} at {model.num_timesteps} steps")
-        remaining = config.timesteps - model.num_timesteps
-        if remaining > 0:
-            model.learn(
-                total_timesteps=remaining,
-                callback=_callbacks(config, out_dir, verbose),
-                reset_num_timesteps=start_from is None,
-                progress_bar=progress_bar,
-            )
-        elif verbose:
-            print(f"{model.num_timesteps} steps already trained; --timesteps {config.timesteps} asks for no more")
-        model.save(out_dir / "model.zip")
-    finally:
-        env.close()
+    with StopOnSignal(verbose) as stop:
+        env = make_vec_env(
+            object_specs(config.objects), config.make_env_kwargs(), config.n_envs, out_dir / "monitor", append=resume
+        )
+        try:
+            if resume:
+                model, start_from = load_newest_readable(config.algo_class, candidates, env=env, device="cpu")
+                if verbose:
+                    print(f"resuming from {start_from} at {model.num_timesteps} steps")
+            else:
+                model, start_from = config.algo_class(env=env, verbose=0, **algo_kwargs(config)), None
+            write_config(out_dir, config, start_from)
+            remaining = config.timesteps - model.num_timesteps
+            if remaining > 0 and stop.signal_received_ is None:
+                try:
+                    model.learn(
+                        total_timesteps=remaining,
+                        callback=_callbacks(config, out_dir, verbose, stop),
+                        reset_num_timesteps=not resume,
+                        progress_bar=progress_bar,
+                    )
+                except Exception as error:
+                    # Workers killed by the same signal (a SIGTERM to the process group) break the
+                    # env; the model itself is intact, so it is still saved below.
+                    if stop.signal_received_ is None:
+                        raise
+                    print(f"training ended by {type(error).__name__}: {error} after the signal", file=sys.stderr)
+            elif remaining <= 0 and verbose:
+                print(f"{model.num_timesteps} steps already trained; --timesteps {config.timesteps} asks for no more")
+            if stop.signal_received_ is not None and model.num_timesteps < config.timesteps:
+                saved = save_model(model, checkpoint_path(out_dir, model.num_timesteps))
+                raise TrainingInterruptedError(stop.signal_received_.name, stop.exit_status, saved, model.num_timesteps)
+            save_model(model, checkpoint_path(out_dir, model.num_timesteps))
+            save_model(model, out_dir / FINAL_MODEL)
+            save_policy(model, out_dir / FINAL_POLICY)
+        finally:
+            _close(env, interrupted=stop.signal_received_ is not None)
     return model
 
 
-def _callbacks(config: TrainConfig, out_dir: Path, verbose: int) -> list[BaseCallback]:
-    # CheckpointCallback counts calls of env.step(), each of n_envs env steps.
-    callbacks: list[BaseCallback] = [
-        CheckpointCallback(
-            save_freq=max(config.checkpoint_freq // config.n_envs, 1),
-            save_path=str(out_dir / "checkpoints"),
-            name_prefix=CHECKPOINT_PREFIX,
-        )
-    ]
+def _close(env: VecEnv, interrupted: bool) -> None:
+    try:
+        env.close()
+    except (OSError, EOFError):
+        # After a signal, SubprocVecEnv workers may already be gone: nothing is left to close.
+        if not interrupted:
+            raise
+
+
+def _callbacks(config: TrainConfig, out_dir: Path, verbose: int, stop: StopOnSignal) -> list[BaseCallback]:
+    callbacks: list[BaseCallback] = [stop, CheckpointEvery(out_dir, config.checkpoint_interval_steps)]
     if config.eval_freq > 0 and config.eval_objects:
         callbacks.append(
             HeldOutEvalCallback(
-                config.eval_objects, config.make_env_kwargs(), config.eval_freq, out_dir, config.seed, verbose
+                config.eval_objects, config.make_env_kwargs(), config.eval_freq, out_dir, config.seed, verbose, stop
             )
         )
     return callbacks
