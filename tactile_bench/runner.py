@@ -42,6 +42,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from agents.learned import SHIPPED_POLICY
 from tactile_env.objects import MESH_SUFFIXES
 
 try:
@@ -148,9 +149,9 @@ def agent_files(agent_spec: str) -> list[Path]:
     module does not import (they need torch): keep them in step.
     """
     name, _, argument = agent_spec.partition(":")
-    if name != "learned" or not argument:
+    if name != "learned":
         return []
-    model = Path(argument)
+    model = Path(argument) if argument else SHIPPED_POLICY
     if model.suffix in (".pt", ".json"):
         return [model.with_suffix(".pt"), model.with_suffix(".json")]
     return [model, model.with_suffix(".yml"), model.parent / "config.yml", model.parent.parent / "config.yml"]
@@ -176,14 +177,12 @@ def _sha256(path: Path) -> str:
 
 
 def make_agent(agent_spec: str, env: Any, seed: int):
-    """``name`` or ``name:ARG``: ARG is a model path for ``learned``, a preset name for the others."""
+    """``name`` or ``name:ARG``: ARG is a model path for ``learned`` (none: the shipped policy), a preset otherwise."""
     import agents
 
     name, _, argument = agent_spec.partition(":")
     if name == "learned":
-        if not argument:
-            raise ValueError("the learned agent needs a model path: learned:PATH/model.zip")
-        return agents.make(name, env, seed=seed, path=argument)
+        return agents.make(name, env, seed=seed, **({"path": argument} if argument else {}))
     return agents.make(name, env, seed=seed, preset=argument or None)
 
 

@@ -421,3 +421,12 @@ def test_plan_hashes_each_file_once(tmp_path, monkeypatch):
     specs = plan([str(mesh), "arch"], ["random", "grid"], runs=5, contacts=2, base_seed=0)
     assert hashed == [mesh]
     assert all(s.content_hashes == ((str(mesh), real(mesh)),) for s in specs if s.object == str(mesh))
+
+
+def test_a_bare_learned_agent_is_the_shipped_policy_and_its_files_are_hashed():
+    from agents.learned import SHIPPED_POLICY
+    from tactile_bench.runner import agent_files
+
+    assert agent_files("learned") == [SHIPPED_POLICY.with_suffix(".pt"), SHIPPED_POLICY.with_suffix(".json")]
+    (spec,) = plan(["arch"], ["learned"], 1, 2, 0)
+    assert {path for path, _ in spec.content_hashes} == {str(p) for p in agent_files("learned")}
