@@ -271,14 +271,18 @@ def make_object(
 
     Raises:
         ValueError: an unknown spec (the message lists the allowed forms), a missing ``rng``
-            for "random", an invalid ``scale``, a broken or empty mesh file, unsupported URDF
-            content, or an object that does not fit in the workspace.
+            for "random", an invalid ``scale``, a broken or empty mesh file or one with a
+            non-finite vertex, unsupported URDF content, or an object that does not fit in the
+            workspace.
         FileNotFoundError: a mesh file (or a mesh a URDF refers to) does not exist.
-        TypeError: ``rng`` is not a ``numpy.random.Generator``.
+        TypeError: ``spec`` is not a str or path, or ``rng`` is not a ``numpy.random.Generator``.
     """
     if scale is not None and not (np.isfinite(scale) and scale > 0.0):
         raise ValueError(f"scale must be a finite number > 0 (or None for the automatic fit), got {scale!r}")
-    spec = os.fspath(spec).strip()
+    name = os.fspath(spec) if isinstance(spec, str | os.PathLike) else None
+    if not isinstance(name, str):
+        raise TypeError(f"object spec must be a str or an os.PathLike path, got {spec!r}; expected {_SPEC_FORMS}")
+    spec = name.strip()
     builtin = _BUILTIN_PROFILES.get(spec)
     if builtin is not None:
         return _make_builtin(spec, builtin, workspace)
@@ -594,13 +598,28 @@ def _load_mesh_file(path: Path) -> trimesh.Trimesh:
     if not path.is_file():
         raise FileNotFoundError(f"mesh file not found: {path}")
     try:
-        mesh = trimesh.load(path, force="mesh")
+        # trimesh's processing drops non-finite vertices, and the faces that use them, without a
+        # word: the file's geometries are read unprocessed, checked, and only then processed and
+        # merged as trimesh.load(path, force="mesh") would.
+        scene = trimesh.load_scene(path, process=False)
+        geometries = [geometry for geometry in scene.geometry.values() if isinstance(geometry, trimesh.Trimesh)]
+        n_vertices = sum(len(geometry.vertices) for geometry in geometries)
+        n_non_finite = sum(
+            int(np.count_nonzero(~np.isfinite(geometry.vertices).all(axis=1))) for geometry in geometries
+        )
+        if n_non_finite == 0:
+            for geometry in geometries:
+                geometry.process()
+            mesh = scene.to_mesh()
     except Exception as exc:  # trimesh's loaders raise many types on malformed input
         raise ValueError(f"cannot read mesh file {path}: {type(exc).__name__}: {exc}") from exc
+    if n_non_finite > 0:
+        raise ValueError(
+            f"mesh file {path} has non-finite (NaN or inf) coordinates in {n_non_finite} of its {n_vertices} "
+            "vertices; every vertex coordinate must be a finite number"
+        )
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"mesh file {path} holds no triangles (empty, or not a mesh in that format)")
-    if not np.all(np.isfinite(mesh.vertices)):
-        raise ValueError(f"mesh file {path} has non-finite vertex coordinates")
     return mesh
 
 
@@ -617,8 +636,10 @@ def _urdf_floats(element: ET.Element, attribute: str, count: int, default: str |
     return values
 
 
-def _urdf_positive(element: ET.Element, attribute: str, count: int, path: Path) -> np.ndarray:
-    values = _urdf_floats(element, attribute, count, None, path)
+def _urdf_positive(
+    element: ET.Element, attribute: str, count: int, path: Path, default: str | None = None
+) -> np.ndarray:
+    values = _urdf_floats(element, attribute, count, default, path)
     if np.any(values <= 0.0):
         raise ValueError(f"URDF {path}: <{element.tag} {attribute}> must be > 0, got {element.get(attribute)!r}")
     return values
@@ -659,8 +680,9 @@ def _urdf_mesh(element: ET.Element, path: Path) -> trimesh.Trimesh:
     mesh_path = path.parent / filename.removeprefix("file://")
     if not mesh_path.is_file():
         raise FileNotFoundError(f"mesh file {mesh_path} (referred to by URDF {path}) not found")
-    text = element.get("scale", "1 1 1")
-    scale = _urdf_positive(element, "scale", 1 if len(text.split()) == 1 else 3, path) * np.ones(3)
+    default_scale = "1 1 1"  # the URDF specification's default
+    count = 1 if len(element.get("scale", default_scale).split()) == 1 else 3
+    scale = _urdf_positive(element, "scale", count, path, default_scale) * np.ones(3)
     mesh = _load_mesh_file(mesh_path)
     mesh.apply_transform(np.diag(np.append(scale, 1.0)))
     return mesh

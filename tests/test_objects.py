@@ -173,6 +173,12 @@ def test_invalid_scale_is_refused(scale: float) -> None:
         make_object("arch", WORKSPACE, scale=scale)
 
 
+@pytest.mark.parametrize("spec", [b"arch", 3, None])
+def test_spec_that_is_not_a_string_or_path_is_refused(spec: object) -> None:
+    with pytest.raises(TypeError, match="object spec must be a str"):
+        make_object(spec, WORKSPACE)  # type: ignore[arg-type]
+
+
 # ---------------------------------------------------------------------------------------- ObjectMesh
 
 
@@ -265,6 +271,24 @@ def test_flat_mesh_file_cannot_be_fitted(tmp_path: Path) -> None:
         make_object(tmp_path / "square.obj", WORKSPACE)
 
 
+def box_file_with_vertex(tmp_path: Path, suffix: str, value: float) -> Path:
+    """The mm box as a mesh file whose first vertex has ``value`` for its x coordinate."""
+    box = box_mm()
+    vertices = np.array(box.vertices)
+    vertices[0, 0] = value
+    path = tmp_path / f"box{suffix}"
+    trimesh.Trimesh(vertices, box.faces, process=False).export(path)
+    return path
+
+
+@pytest.mark.parametrize(("suffix", "value"), [(".obj", float("nan")), (".obj", float("inf")), (".stl", float("nan"))])
+def test_mesh_file_with_a_non_finite_vertex_is_refused(tmp_path: Path, suffix: str, value: float) -> None:
+    path = box_file_with_vertex(tmp_path, suffix, value)
+    assert len(trimesh.load(path, force="mesh").faces) < 12  # trimesh alone drops the vertex and its faces
+    with pytest.raises(ValueError, match=re.escape(str(path)) + ".*non-finite"):
+        make_object(path, WORKSPACE)
+
+
 @pytest.mark.parametrize("name", ["missing.obj", "missing.stl", "missing.urdf"])
 def test_missing_mesh_file_is_named(tmp_path: Path, name: str) -> None:
     with pytest.raises(FileNotFoundError, match=re.escape(name)):
@@ -337,6 +361,31 @@ def test_urdf_with_unsupported_content_is_refused(tmp_path: Path, old: str, new:
     text = URDF.replace(old, new).replace("{joint_type}", "fixed")
     with pytest.raises(ValueError, match=re.escape(message)):
         make_object(write_urdf(tmp_path, text), WORKSPACE)
+
+
+def urdf_with_mesh(filename: str, attributes: str = "") -> str:
+    """A URDF of one link whose collision geometry is the mesh file ``filename``."""
+    mesh = f'<mesh filename="{filename}"{attributes}/>'
+    return f'<robot name="r"><link name="a"><collision><geometry>{mesh}</geometry></collision></link></robot>'
+
+
+def test_urdf_mesh_scale_defaults_to_one(tmp_path: Path) -> None:
+    box = trimesh.creation.box(extents=(0.04, 0.03, 0.02))
+    box.apply_translation((0.065, 0.05, 0.01))
+    box.export(tmp_path / "box_m.stl")
+    (tmp_path / "default.urdf").write_text(urdf_with_mesh("box_m.stl"))
+    (tmp_path / "explicit.urdf").write_text(urdf_with_mesh("box_m.stl", ' scale="1 1 1"'))
+    obj = make_object(tmp_path / "default.urdf", WORKSPACE, fit=False)
+    assert np.allclose(obj.bounds_m, [[0.045, 0.035, 0.0], [0.085, 0.065, 0.02]], atol=1e-7)
+    assert obj.cache_key() == make_object(tmp_path / "explicit.urdf", WORKSPACE, fit=False).cache_key()
+
+
+def test_urdf_mesh_with_a_non_finite_vertex_is_refused(tmp_path: Path) -> None:
+    box_file_with_vertex(tmp_path, ".obj", float("nan"))
+    urdf = tmp_path / "nan.urdf"
+    urdf.write_text(urdf_with_mesh("box.obj"))
+    with pytest.raises(ValueError, match=re.escape("box.obj") + ".*non-finite"):
+        make_object(urdf, WORKSPACE)
 
 
 def test_urdf_missing_mesh_is_named(tmp_path: Path) -> None:
