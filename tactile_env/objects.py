@@ -92,6 +92,15 @@ FIT_MAX_HEIGHT_M = 0.050
 
 FIT_HEIGHT_FRACTION = 0.83
 
+MAX_MESH_FACES = 20_000
+"""A mesh file with more triangles is simplified to at most this many before it is fitted, simulated and scanned.
+
+A scan's cost grows with the triangles under the pad: the first scan of a 327,680-face sphere
+took 117 s, against 8 s at 20,480 faces. On a sphere fitted to the 49.8 mm height limit this
+many triangles have sides of about 1 mm, well under the 2.5 mm scan grid and the 14.5 x 13 mm
+pad. Built-in and procedural shapes are never simplified (they have at most a few thousand).
+"""
+
 PROCEDURAL_MARGIN_M = 0.010
 """Procedural shapes keep this far from the workspace's sides [m]."""
 
@@ -244,14 +253,20 @@ def make_object(
             replacing the automatic one; the mesh is still rested and centred if ``fit``.
 
     Mesh files:
-        With ``fit=True`` the mesh is turned onto its most probable stable resting pose
-        (trimesh ``compute_stable_poses``; the centre of mass is that of the solid if the mesh
-        is a closed volume, else that of its convex hull). If no stable pose can be computed
-        the file's orientation is kept, with a ``RuntimeWarning``. It is then turned about z so
-        its footprint's smallest bounding rectangle is axis-aligned, long side along x, scaled
-        uniformly so the footprint fills at most 70 % of the workspace in x and in y and the
-        height is at most min(50 mm, 0.83 * height_m) (unless ``scale`` is given), centred in
-        x and y at the workspace centre and lowered to min z = 0.
+        A mesh of more than :data:`MAX_MESH_FACES` triangles is first simplified to at most that
+        many by vertex clustering, which keeps flat faces, sharp edges and corners, and stays
+        inside the file's bounding box with its lowest point at the file's; the simplified mesh
+        is the object, simulated and scanned alike.
+
+        With ``fit=True`` the mesh is turned onto its most probable stable resting pose (the
+        quasi-static drop model of trimesh ``compute_stable_poses``, on the convex hull; the
+        centre of mass is that of the solid if the mesh is a closed volume, else that of its
+        convex hull). If no stable pose can be computed the file's orientation is kept, with a
+        ``RuntimeWarning``. It is then turned about z so its footprint's smallest bounding
+        rectangle is axis-aligned, long side along x, scaled uniformly so the footprint fills
+        at most 70 % of the workspace in x and in y and the height is at most min(50 mm,
+        0.83 * height_m) (unless ``scale`` is given), centred in x and y at the workspace
+        centre and lowered to min z = 0.
 
         With ``fit=False`` the coordinates (times ``scale`` if given) are used as they are and
         must lie in the workspace box, resting on the table: x, y inside the rectangle,
@@ -757,20 +772,189 @@ _MESH_LOADERS: Mapping[str, Callable[[Path], trimesh.Trimesh]] = MappingProxyTyp
 )
 
 
+def _without_duplicate_faces(faces: np.ndarray) -> np.ndarray:
+    """The triangles, those on the same three vertices cancelled in opposite pairs, one kept of the rest.
+
+    Where clustering closes a thin fold, its two sides become one triangle wound both ways: both
+    go, so that the surface stays closed and consistently wound. In the original order.
+    """
+    # A triangle wound like its sorted corners (a cyclic rotation of them) has one descent.
+    descents = (faces[:, 0] > faces[:, 1]).astype(int) + (faces[:, 1] > faces[:, 2]) + (faces[:, 2] > faces[:, 0])
+    positive = descents == 1
+    _, groups = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True)
+    groups = groups.ravel()
+    balance = np.bincount(groups, np.where(positive, 1.0, -1.0))[groups]
+    candidates = np.flatnonzero(np.where(balance > 0.0, positive, ~positive) & (balance != 0.0))
+    _, first = np.unique(groups[candidates], return_index=True)
+    return faces[np.sort(candidates[first])]
+
+
+def _simplified(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The mesh, or if it has more than :data:`MAX_MESH_FACES` triangles a coarser one (file units).
+
+    Vertex clustering (Rossignac and Borrel, "Multi-resolution 3D approximations for rendering
+    complex scenes", 1993): the vertices in each cube of a uniform grid merge into one of them,
+    the one that best fits the planes of the triangles around them (least quadric error,
+    Garland and Heckbert, SIGGRAPH 1997), so that corners, sharp edges and flat faces stay
+    where they are and every vertex lies on the original surface. Triangles whose corners merge
+    vanish. The cube's side starts at sqrt(area / MAX_MESH_FACES) and grows by 20 % until at
+    most MAX_MESH_FACES triangles are left. Unlike edge-collapse decimation, this cannot stall
+    on long thin triangles: fast-simplification left a 320,000-face cylinder as it was, after
+    6 min. The lowest vertex is put back at the original's lowest height (a shift of a fraction
+    of a cube), so a mesh that rested on the table still does.
+    """
+    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    if len(faces) <= MAX_MESH_FACES or mesh.area <= 0.0:
+        return mesh
+    low = vertices.min(axis=0)
+    side = math.sqrt(mesh.area / MAX_MESH_FACES)
+    while True:
+        cells = np.floor((vertices - low) / side).astype(np.int64)
+        shape = cells.max(axis=0) + 1
+        _, cluster = np.unique((cells[:, 0] * shape[1] + cells[:, 1]) * shape[2] + cells[:, 2], return_inverse=True)
+        cluster = cluster.ravel()
+        merged = cluster[faces]
+        merged = merged[
+            (merged[:, 0] != merged[:, 1]) & (merged[:, 1] != merged[:, 2]) & (merged[:, 2] != merged[:, 0])
+        ]
+        merged = _without_duplicate_faces(merged)
+        if len(merged) <= MAX_MESH_FACES:
+            break
+        side *= 1.2
+    n_cells = int(cluster.max()) + 1
+
+    def cell_sums(cells_of_rows: np.ndarray, values: np.ndarray) -> np.ndarray:
+        return np.stack([np.bincount(cells_of_rows, column, minlength=n_cells) for column in values.T], axis=1)
+
+    mean = cell_sums(cluster, vertices) / np.bincount(cluster, minlength=n_cells)[:, None]
+    # Each triangle adds area * (n . (x - p))^2 to the error of the cells of its corners, with
+    # n its normal and p a corner: x^T A x - 2 b . x + c with A = sum area n n^T, b = sum
+    # area (n . p) n. Measured from the cell's mean, to keep the digits.
+    normals, areas = mesh.face_normals, mesh.area_faces
+    offsets = np.einsum("ij,ij->i", normals, vertices[faces[:, 0]])
+    quadrics = np.concatenate(
+        [
+            (areas[:, None, None] * normals[:, :, None] * normals[:, None, :]).reshape(-1, 9),
+            (areas * offsets)[:, None] * normals,
+        ],
+        axis=1,
+    )
+    sums = sum(cell_sums(cluster[faces[:, corner]], quadrics) for corner in range(3))
+    matrices = sums[:, :9].reshape(-1, 3, 3)
+    gradients = sums[:, 9:] - np.einsum("nij,nj->ni", matrices, mean)
+    from_mean = vertices - mean[cluster]
+    error = np.einsum("ni,nij,nj->n", from_mean, matrices[cluster], from_mean) - 2.0 * np.einsum(
+        "ni,ni->n", gradients[cluster], from_mean
+    )
+    # Among vertices that fit equally well (on a flat face), the one nearest the mean.
+    spread = 1e-3 * np.trace(matrices, axis1=1, axis2=2)[cluster] / 3.0
+    order = np.lexsort((error + spread * np.einsum("ni,ni->n", from_mean, from_mean), cluster))
+    _, first = np.unique(cluster[order], return_index=True)
+    used, new_faces = np.unique(merged, return_inverse=True)
+    points = vertices[order[first]][used]
+    points[:, 2] += low[2] - points[:, 2].min()
+    return trimesh.Trimesh(vertices=points, faces=new_faces.reshape(-1, 3))
+
+
+def _stable_pose(hull: trimesh.Trimesh, centre: np.ndarray) -> np.ndarray:
+    """The 4 x 4 transform that rests a convex hull on its most probable stable face (hull units).
+
+    The quasi-static drop model of Goldberg et al. ("Part pose statistics: estimators and
+    experiments", IEEE Trans. Robot. Autom. 1999), as trimesh ``compute_stable_poses`` has it
+    (same pose on clean meshes), but vectorised (trimesh copies the hull once per stable face:
+    136 s for a 20,480-face sphere) and robust where trimesh is not: on a box whose faces are
+    split into many triangles, triangles that tip onto each other keep trimesh from adding up
+    the probabilities, and near-degenerate ones make them NaN, so it rests the box on a small
+    face or finds no pose.
+
+    The body first lands on the hull face that a ray from the centre of mass in a uniformly
+    random direction meets: the probability is the face's solid angle seen from the centre over
+    4 pi. A face is stable if the centre's projection onto its plane lies inside it; else the
+    body turns about the edge that the line from the face's centroid to that projection
+    crosses, onto the next face. Stable faces whose normals agree to 1e-3 are one resting pose,
+    and their probabilities add.
+
+    Raises:
+        ValueError: the hull is not closed or the centre is not inside it.
+    """
+    n_faces = len(hull.faces)
+    normals = np.asarray(hull.face_normals)
+    triangles = np.asarray(hull.triangles)
+    if np.any(np.einsum("ij,ij->i", centre - triangles.mean(axis=1), normals) >= 0.0):
+        raise ValueError("the centre of mass is not inside the convex hull")
+    # Solid angle of each face seen from the centre (Van Oosterom and Strackee, IEEE Trans.
+    # Biomed. Eng. 1983): tan(omega / 2) = |a . (b x c)| / (abc + (a.b)c + (a.c)b + (b.c)a).
+    a, b, c = (triangles[:, k] - centre for k in range(3))
+    la, lb, lc = (np.linalg.norm(corner, axis=1) for corner in (a, b, c))
+    triple = np.abs(np.einsum("ij,ij->i", a, np.cross(b, c)))
+    denominator = (
+        la * lb * lc
+        + np.einsum("ij,ij->i", a, b) * lc
+        + np.einsum("ij,ij->i", a, c) * lb
+        + np.einsum("ij,ij->i", b, c) * la
+    )
+    probability = np.arctan2(triple, denominator) / (2.0 * np.pi)
+    heights = np.einsum("ij,ij->i", normals, centre - triangles[:, 0])
+    projected = centre - heights[:, None] * normals
+    with np.errstate(divide="ignore", invalid="ignore"):  # degenerate triangles: handled below
+        barycentric = trimesh.triangles.points_to_barycentric(triangles, projected)
+    # Edge k of a face is the one opposite its corner k; the line from the centroid (all
+    # barycentric coordinates 1/3) to the projection leaves across the edge of the smallest one.
+    # A degenerate triangle (a sliver of nearly collinear hull points) passes the body on
+    # across its longest edge, to the face it lies along.
+    edge_lengths = np.linalg.norm(triangles[:, [2, 0, 1]] - triangles[:, [1, 2, 0]], axis=2)
+    degenerate = ~np.all(np.isfinite(barycentric), axis=1)
+    exit_edge = np.where(degenerate, np.argmax(edge_lengths, axis=1), np.argmin(np.nan_to_num(barycentric), axis=1))
+    edges = np.sort(np.asarray(hull.faces)[:, [[1, 2], [2, 0], [0, 1]]].reshape(-1, 2), axis=1)
+    _, edge_ids = np.unique(edges, axis=0, return_inverse=True)
+    edge_ids = edge_ids.ravel()
+    if np.any(np.bincount(edge_ids) != 2):
+        raise ValueError("the convex hull is not a closed surface")
+    pairs = np.argsort(edge_ids, kind="stable").reshape(-1, 2)
+    across = np.empty(len(edges), dtype=np.int64)
+    across[pairs[:, 0]], across[pairs[:, 1]] = pairs[:, 1] // 3, pairs[:, 0] // 3
+    faces_index = np.arange(n_faces)
+    stable = ~degenerate & np.all(barycentric >= 0.0, axis=1)
+    successor = np.where(stable, faces_index, across[3 * faces_index + exit_edge])
+    # Follow the toppling to its end by pointer doubling; a cycle (nearly coplanar faces, each
+    # tipping onto the next) ends at its largest face, by rank: 0 for the largest.
+    by_size = np.lexsort((faces_index, -np.asarray(hull.area_faces)))
+    target, best_rank = successor, np.argsort(by_size)
+    for _ in range(max(1, math.ceil(math.log2(n_faces))) + 1):
+        best_rank = np.minimum(best_rank, best_rank[target])
+        target = target[target]
+    rest = by_size[best_rank[target]]
+    rest_probability = np.bincount(rest, probability, minlength=n_faces)
+    resting = np.flatnonzero(rest_probability > 0.0)
+    _, pose_ids = np.unique(np.round(normals[resting], 3) + 0.0, axis=0, return_inverse=True)
+    pose_ids = pose_ids.ravel()
+    best_pose = int(np.argmax(np.bincount(pose_ids, rest_probability[resting])))
+    normal = normals[resting[np.flatnonzero(pose_ids == best_pose)[0]]]
+    # trimesh's frame for the pose: the face's normal points down, x is horizontal.
+    z_axis = -normal
+    x_axis = np.array([-z_axis[1], z_axis[0], 0.0])
+    x_axis = np.array([1.0, 0.0, 0.0]) if np.linalg.norm(x_axis) == 0.0 else x_axis / np.linalg.norm(x_axis)
+    y_axis = np.cross(z_axis, x_axis)
+    transform = np.eye(4)
+    transform[:3, :3] = np.array([x_axis, y_axis / np.linalg.norm(y_axis), z_axis])
+    transform[2, 3] = -trimesh.transform_points(hull.vertices, transform)[:, 2].min()
+    return transform
+
+
 def _rest_on_stable_face(mesh: trimesh.Trimesh, path: Path) -> np.ndarray:
     """The vertices turned onto the mesh's most probable stable pose (file units)."""
     try:
-        centre_of_mass = mesh.center_mass if mesh.is_volume else mesh.convex_hull.center_mass
-        if not np.all(np.isfinite(centre_of_mass)):  # trimesh would loop forever on a nan centre
+        # A rigid body on a plane touches it only at points of its convex hull, so it rests on a
+        # face of its hull: the poses are those of the hull.
+        hull = mesh.convex_hull
+        centre_of_mass = mesh.center_mass if mesh.is_volume else hull.center_mass
+        if not np.all(np.isfinite(centre_of_mass)):
             raise ValueError("the centre of mass is not finite")
-        transforms, probabilities = mesh.compute_stable_poses(center_mass=centre_of_mass)
+        transform = _stable_pose(hull, centre_of_mass)
     except Exception as exc:  # degenerate hulls make qhull and trimesh raise various types
         warnings.warn(f"{path}: no stable pose ({exc}); keeping the file's orientation", RuntimeWarning, stacklevel=3)
         return np.array(mesh.vertices)
-    if len(transforms) == 0:
-        warnings.warn(f"{path}: no stable pose found; keeping the file's orientation", RuntimeWarning, stacklevel=3)
-        return np.array(mesh.vertices)
-    return trimesh.transform_points(mesh.vertices, transforms[int(np.argmax(probabilities))])
+    return trimesh.transform_points(mesh.vertices, transform)
 
 
 def _align_footprint(vertices: np.ndarray) -> np.ndarray:
@@ -790,6 +974,7 @@ def _make_from_file(
 ) -> ObjectMesh:
     mesh = loader(path)
     mesh.fix_normals(multibody=True)
+    mesh = _simplified(mesh)  # after fixing the winding, which its triangles keep
     faces = np.array(mesh.faces, dtype=np.int64)
     if not fit:
         vertices = np.array(mesh.vertices) * (1.0 if scale is None else scale)

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
+from tactile_env.env import TactileExploreEnv
 from tactile_env.objects import (
+    MAX_MESH_FACES,
     MESH_SUFFIXES,
     OBJECT_NAMES,
     ObjectMesh,
@@ -287,6 +289,137 @@ def test_mesh_file_with_a_non_finite_vertex_is_refused(tmp_path: Path, suffix: s
     assert len(trimesh.load(path, force="mesh").faces) < 12  # trimesh alone drops the vertex and its faces
     with pytest.raises(ValueError, match=re.escape(str(path)) + ".*non-finite"):
         make_object(path, WORKSPACE)
+
+
+def test_subdivided_box_rests_on_its_largest_face(tmp_path: Path) -> None:
+    # Each face split into 16 triangles: the centre of mass projects onto triangle edges, where
+    # triangles tip onto each other (trimesh's compute_stable_poses stood this box on an end).
+    vertices, faces = box_mm().vertices, box_mm().faces
+    for _ in range(2):
+        vertices, faces = trimesh.remesh.subdivide(vertices, faces)
+    transform = trimesh.transformations.euler_matrix(0.3, 1.1, -0.7)
+    transform[:3, 3] = (500.0, -300.0, 200.0)
+    box = trimesh.Trimesh(vertices, faces)
+    box.apply_transform(transform)
+    box.export(tmp_path / "subdivided.obj")
+    obj = make_object(tmp_path / "subdivided.obj", WORKSPACE)
+    scale = 0.7 * WORKSPACE.size_x_m / 40.0
+    assert np.allclose(np.ptp(obj.vertices_m, axis=0), np.array([40.0, 25.0, 10.0]) * scale, rtol=1e-6)
+
+
+def test_filleted_block_with_split_faces_rests_on_its_largest_face(tmp_path: Path) -> None:
+    # A 40 x 10 x 25 block with 2 mm rounded edges, its faces split to at most 8 mm: thin hull
+    # triangles made trimesh's compute_stable_poses probabilities NaN and stand it on an end.
+    corners = np.array(np.meshgrid([-18.0, 18.0], [-3.0, 3.0], [-10.5, 10.5])).T.reshape(-1, 3)
+    ball = trimesh.creation.icosphere(subdivisions=1, radius=2.0)
+    block = trimesh.convex.convex_hull(np.concatenate([ball.vertices + corner for corner in corners]))
+    block = trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(block.vertices, block.faces, max_edge=8.0))
+    transform = trimesh.transformations.euler_matrix(0.3, 1.1, -0.7)
+    transform[:3, 3] = (500.0, -300.0, 200.0)
+    block.apply_transform(transform)
+    block.export(tmp_path / "filleted.obj")
+    obj = make_object(tmp_path / "filleted.obj", WORKSPACE)
+    extents_mm = np.ptp(block.vertices @ transform[:3, :3], axis=0)  # back in the block's own axes
+    scale = 0.7 * WORKSPACE.size_x_m / extents_mm[0]
+    assert np.allclose(np.ptp(obj.vertices_m, axis=0), extents_mm[[0, 2, 1]] * scale, rtol=1e-6)
+
+
+def convex_solids() -> list[trimesh.Trimesh]:
+    """Boxes, cylinders and random convex polytopes of assorted proportions, seeded."""
+    rng = np.random.default_rng(7)
+    solids = [trimesh.creation.box(extents=rng.uniform(5.0, 50.0, 3)) for _ in range(4)]
+    solids += [
+        trimesh.creation.cylinder(radius=rng.uniform(5.0, 30.0), height=rng.uniform(5.0, 60.0), sections=n)
+        for n in (6, 16, 40)
+    ]
+    solids += [trimesh.convex.convex_hull(rng.normal(size=(30, 3)) * rng.uniform(5.0, 30.0, 3)) for _ in range(5)]
+    for solid in solids:
+        transform = trimesh.transformations.random_rotation_matrix(rng.random(3))
+        transform[:3, 3] = rng.uniform(-100.0, 100.0, 3)
+        solid.apply_transform(transform)
+    return solids
+
+
+@pytest.mark.parametrize("index", range(12))
+def test_fitted_pose_is_trimesh_most_probable_stable_pose(tmp_path: Path, index: int) -> None:
+    # trimesh's compute_stable_poses, an independent implementation, is right on these clean solids.
+    solid = convex_solids()[index]
+    solid.export(tmp_path / "solid.obj")
+    loaded = trimesh.load(tmp_path / "solid.obj", force="mesh")
+    transforms, probabilities = loaded.compute_stable_poses(center_mass=loaded.center_mass)
+    rested = trimesh.transform_points(loaded.vertices, transforms[int(np.argmax(probabilities))])
+    obj = make_object(tmp_path / "solid.obj", WORKSPACE)
+    scale = obj.height_m / np.ptp(rested[:, 2])
+    _, footprint = trimesh.bounds.oriented_bounds_2D(rested[:, :2])
+    assert np.allclose(np.ptp(obj.vertices_m[:, :2], axis=0), np.sort(footprint)[::-1] * scale, rtol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def sphere_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A unit icosphere of 81,920 faces, four times MAX_MESH_FACES."""
+    path = tmp_path_factory.mktemp("sphere") / "sphere.obj"
+    trimesh.creation.icosphere(subdivisions=6, radius=1.0).export(path)
+    return path
+
+
+def assert_on_sphere(obj: ObjectMesh, centre_m: np.ndarray, radius_m: float, tolerance_m: float) -> None:
+    distances_m = np.linalg.norm(obj.vertices_m - centre_m, axis=1)
+    assert np.all(np.abs(distances_m - radius_m) < tolerance_m)
+    assert obj.to_trimesh().volume == pytest.approx(4.0 / 3.0 * np.pi * radius_m**3, rel=0.005)
+
+
+def test_large_mesh_file_is_simplified_where_it_lies(tmp_path: Path) -> None:
+    sphere = trimesh.creation.icosphere(subdivisions=6, radius=0.02)
+    sphere.apply_translation((0.065, 0.05, 0.02))
+    sphere.export(tmp_path / "resting.obj")
+    obj = make_object(tmp_path / "resting.obj", WORKSPACE, fit=False)
+    assert MAX_MESH_FACES // 2 < len(obj.faces) <= MAX_MESH_FACES
+    assert obj.bounds_m[0, 2] == pytest.approx(0.0, abs=1e-12)  # it still rests on the table
+    assert_on_sphere(obj, np.array([0.065, 0.05, 0.02]), 0.02, tolerance_m=2e-5)
+
+
+def test_large_mesh_file_is_simplified_and_fitted(sphere_file: Path) -> None:
+    obj = make_object(sphere_file, WORKSPACE)
+    assert MAX_MESH_FACES // 2 < len(obj.faces) <= MAX_MESH_FACES
+    diameter_m = 0.83 * WORKSPACE.height_m  # the height limit binds: 49.8 mm
+    assert obj.height_m == pytest.approx(diameter_m, abs=1e-9)
+    assert np.allclose(np.ptp(obj.footprint_bounds_m, axis=0), diameter_m, atol=5e-5)
+    assert np.allclose(obj.footprint_bounds_m.mean(axis=0), CENTRE_XY, atol=1e-9)
+    centre_m = np.append(CENTRE_XY, diameter_m / 2.0)
+    assert_on_sphere(obj, centre_m, diameter_m / 2.0, tolerance_m=5e-5)
+
+
+def test_large_mesh_file_keeps_its_flat_faces_and_sharp_corners(tmp_path: Path) -> None:
+    vertices, faces = box_mm().vertices, box_mm().faces
+    for _ in range(6):
+        vertices, faces = trimesh.remesh.subdivide(vertices, faces)
+    box = trimesh.Trimesh(vertices, faces)
+    box.apply_transform(trimesh.transformations.euler_matrix(0.3, 1.1, -0.7))
+    box.export(tmp_path / "dense_box.obj")
+    assert len(box.faces) > 2 * MAX_MESH_FACES
+    obj = make_object(tmp_path / "dense_box.obj", WORKSPACE)
+    assert len(obj.faces) <= MAX_MESH_FACES
+    scale = 0.7 * WORKSPACE.size_x_m / 40.0
+    assert np.allclose(np.ptp(obj.vertices_m, axis=0), np.array([40.0, 25.0, 10.0]) * scale, rtol=1e-6)
+    # Every vertex stays on a face of the box; only triangles across an edge cut a little off it.
+    low, high = obj.bounds_m
+    to_faces_m = np.minimum(np.abs(obj.vertices_m - low), np.abs(obj.vertices_m - high)).min(axis=1)
+    assert to_faces_m.max() < 1e-9
+    assert obj.to_trimesh().volume == pytest.approx(40.0 * 25.0 * 10.0 * scale**3, rel=1e-3)
+
+
+def test_large_mesh_file_is_simulated_as_fitted_and_tapped_on_its_surface(sphere_file: Path) -> None:
+    env = TactileExploreEnv(object=str(sphere_file), max_contacts=4, ground_truth_spacing_m=0.01)
+    env.reset(seed=0)
+    obj = make_object(sphere_file, WORKSPACE)
+    assert env.mesh.cache_key() == obj.cache_key()  # the scan and the episode tap this very mesh
+    radius_m = obj.height_m / 2.0
+    for xy_m in ([0.065, 0.05], [0.075, 0.05], [0.065, 0.035], [0.08, 0.062]):
+        *_, info = env.step(env.xy_m_to_action(np.array(xy_m)))
+        assert info["on_object"]
+        distance_m = np.linalg.norm(info["contact"] - np.append(CENTRE_XY, radius_m))
+        assert distance_m == pytest.approx(radius_m, abs=1e-4)
+    env.close()
 
 
 @pytest.mark.parametrize("name", ["missing.obj", "missing.stl", "missing.urdf"])
