@@ -92,13 +92,14 @@ FIT_MAX_HEIGHT_M = 0.050
 
 FIT_HEIGHT_FRACTION = 0.83
 
-MAX_MESH_FACES = 20_000
+MAX_MESH_FACES = 10_000
 """A mesh file with more triangles is simplified to at most this many before it is fitted, simulated and scanned.
 
 A scan's cost grows with the triangles under the pad: the first scan of a 327,680-face sphere
-took 117 s, against 8 s at 20,480 faces. On a sphere fitted to the 49.8 mm height limit this
-many triangles have sides of about 1 mm, well under the 2.5 mm scan grid and the 14.5 x 13 mm
-pad. Built-in and procedural shapes are never simplified (they have at most a few thousand).
+took 117 s; simplified to 18,594 faces 5.4 s, to 9,366 faces 3.6 s (the 1,124-face arch: 2.4 s).
+On a sphere fitted to the 49.8 mm height limit this many triangles have sides of about 1.4 mm,
+under the 2.5 mm scan grid and the 14.5 x 13 mm pad. Built-in and procedural shapes are never
+simplified (they have at most a few thousand).
 """
 
 PROCEDURAL_MARGIN_M = 0.010
