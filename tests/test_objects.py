@@ -356,7 +356,7 @@ def test_fitted_pose_is_trimesh_most_probable_stable_pose(tmp_path: Path, index:
 
 @pytest.fixture(scope="module")
 def sphere_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A unit icosphere of 81,920 faces, four times MAX_MESH_FACES."""
+    """A unit icosphere of 81,920 faces, many more than MAX_MESH_FACES."""
     path = tmp_path_factory.mktemp("sphere") / "sphere.obj"
     trimesh.creation.icosphere(subdivisions=6, radius=1.0).export(path)
     return path
