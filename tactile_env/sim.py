@@ -5,14 +5,29 @@ and three bodies: the table (a static box whose top face is the plane z = 0), th
 static concave triangle mesh) and the fingertip (a kinematic convex body placed by pose).
 The rest of the package asks it questions (distances, contacts, ray heights, images) and
 never talks to pybullet itself, as panda-gym's ``PyBullet`` wrapper does.
+
+Object meshes reach pybullet through OBJ files. pybullet keeps a process-wide cache of the
+mesh files it has parsed, keyed by path, so a path that came back would be simulated as the
+mesh first loaded under it. Two defences, each enough alone: every client turns that cache
+off (``enableFileCaching=0``; the switch is global, so other pybullet clients of the process
+lose the cache too), and no path is ever used twice in a process. The files live in one
+folder per process, ``$TMPDIR/tactile_env_meshes_pid<pid>_*``, each deleted once pybullet has
+read it; the folder goes on close and at exit, and a crashed process's folder is swept by
+the first :class:`Simulation` of a later one.
 """
 
 from __future__ import annotations
 
+import atexit
 import ctypes
+import ctypes.util
+import itertools
 import os
+import re
+import shutil
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -46,6 +61,12 @@ RAY_BATCH_SIZE = 16_000  # pybullet returns at most 16383 hits per rayTestBatch 
 TABLE_NAME = "table"
 MESHES_PER_SERVER = 32  # object meshes one physics server loads before it is replaced (to free them)
 OBJECT_NAME = "object"
+MESH_DIR_PREFIX = "tactile_env_meshes_pid"  # then "<pid>_<random>": the pid tells whether its owner runs
+
+_MESH_FILE_NUMBERS = itertools.count(1)  # never reset: pybullet must never see a mesh path twice
+_MESH_DIR_LOCK = threading.Lock()  # guards the two globals below and the folder's creation and removal
+_mesh_dir: tuple[int, Path] | None = None  # (owner pid, folder): a forked child makes its own
+_prepared_for_pid: int | None = None  # the process that swept and registered the exit cleanup
 
 
 @dataclass(frozen=True)
@@ -70,6 +91,9 @@ class Simulation:
         visuals: give the object visual shapes (needed to render; off saves memory).
         table_half_extents_m: half sides (x, y) of the table top [m], centred at ``table_centre_xy_m``.
         table_centre_xy_m: (x, y) of the table centre [m].
+
+    Raises:
+        RuntimeError: ``gui`` is set but no display can be opened (pybullet would end the process).
     """
 
     def __init__(
@@ -80,6 +104,9 @@ class Simulation:
         table_half_extents_m: tuple[float, float] = (0.15, 0.15),
         table_centre_xy_m: tuple[float, float] = (0.065, 0.05),
     ) -> None:
+        if gui and (problem := display_problem()) is not None:
+            # pybullet's GUI calls exit() in C++ when it finds no display: refuse before that.
+            raise RuntimeError(f"the pybullet GUI cannot open a window: {problem}; use gui=False (headless)")
         self._mode = pybullet.GUI if gui else pybullet.DIRECT
         self._visuals = visuals or gui
         self._table = (table_half_extents_m, table_centre_xy_m)
@@ -88,13 +115,15 @@ class Simulation:
         self._finger_mesh: tuple | None = None
         self._client: bullet_client.BulletClient | None = None
         self._meshes_loaded = 0
-        self._mesh_dir = tempfile.TemporaryDirectory(prefix="tactile_env_meshes_")
+        _prepare_mesh_dirs_once()
         self._connect()
 
     def _connect(self) -> None:
         """A fresh physics server with the table (and the finger, if there was one)."""
         with _quiet_stdout():
             self._client = bullet_client.BulletClient(connection_mode=self._mode)
+        # The file cache would outlive the meshes and alias any path seen before (module docstring).
+        self._client.setPhysicsEngineParameter(enableFileCaching=0)
         self._client.setGravity(0.0, 0.0, -9.81)
         self._bodies.clear()
         self._markers.clear()
@@ -140,17 +169,21 @@ class Simulation:
         self._meshes_loaded += 1
         # The mesh goes through an OBJ file: pybullet keeps references to the Python lists that
         # createCollisionShape(vertices=...) is given, which would leak them at every object.
-        path = Path(self._mesh_dir.name) / f"object_{self._meshes_loaded}.obj"
-        _write_obj(path, np.asarray(vertices_m, dtype=float), np.asarray(faces, dtype=np.int64))
-        collision = client.createCollisionShape(
-            pybullet.GEOM_MESH, fileName=str(path), flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH
-        )
-        visual = -1
-        if self._visuals:
-            visual = client.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), rgbaColor=list(rgba))
-        if collision < 0:
-            raise ValueError("pybullet could not build a collision shape from the object mesh")
-        self._bodies[OBJECT_NAME] = client.createMultiBody(0.0, collision, visual, basePosition=[0.0, 0.0, 0.0])
+        with _MESH_DIR_LOCK:
+            path = _process_mesh_dir() / f"object_{next(_MESH_FILE_NUMBERS)}.obj"
+            _write_obj(path, np.asarray(vertices_m, dtype=float), np.asarray(faces, dtype=np.int64))
+        try:
+            collision = client.createCollisionShape(
+                pybullet.GEOM_MESH, fileName=str(path), flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH
+            )
+            visual = -1
+            if self._visuals:
+                visual = client.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), rgbaColor=list(rgba))
+            if collision < 0:
+                raise ValueError("pybullet could not build a collision shape from the object mesh")
+            self._bodies[OBJECT_NAME] = client.createMultiBody(0.0, collision, visual, basePosition=[0.0, 0.0, 0.0])
+        finally:
+            path.unlink()  # pybullet has read it (with no file cache, it never reads it again)
         # Bullet pads shapes by a 1 mm margin by default; contacts must lie on the true surface.
         client.changeDynamics(self._bodies[OBJECT_NAME], -1, collisionMargin=0.0)
 
@@ -257,12 +290,100 @@ class Simulation:
         return np.asarray(rgba, dtype=np.uint8).reshape(height_px, width_px, 4)[:, :, :3].copy()
 
     def close(self) -> None:
-        """Disconnect the client; safe to call more than once."""
+        """Disconnect the client and remove the process's mesh folder if empty; safe to call more than once."""
         if self._client is not None:
             if self._client.isConnected():
                 self._client.disconnect()
             self._client = None
-            self._mesh_dir.cleanup()
+            _remove_process_mesh_dir(only_if_empty=True)
+
+
+def display_problem() -> str | None:
+    """Why the pybullet GUI could not open a window here, or None when it can (as far as can be told).
+
+    On Linux and the other X11 systems the GUI needs an X display: ``DISPLAY`` must be set and,
+    where libX11 is found, ``XOpenDisplay`` must succeed. macOS and Windows are not probed.
+    """
+    if sys.platform in ("darwin", "win32"):
+        return None
+    display = os.environ.get("DISPLAY")
+    if not display:
+        return "no X display (DISPLAY is not set)"
+    library = ctypes.util.find_library("X11")
+    if library is None:
+        return None  # no libX11 to probe with: let pybullet try the display it was given
+    x11 = ctypes.CDLL(library)
+    x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    x11.XOpenDisplay.restype = ctypes.c_void_p
+    x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    handle = x11.XOpenDisplay(display.encode())
+    if not handle:
+        return f"cannot open the X display DISPLAY={display!r}"
+    x11.XCloseDisplay(handle)
+    return None
+
+
+def _process_mesh_dir() -> Path:
+    """This process's folder for mesh files, made at first use (the caller holds ``_MESH_DIR_LOCK``)."""
+    global _mesh_dir
+    pid = os.getpid()
+    if _mesh_dir is None or _mesh_dir[0] != pid or not _mesh_dir[1].is_dir():
+        _mesh_dir = (pid, Path(tempfile.mkdtemp(prefix=f"{MESH_DIR_PREFIX}{pid}_")))
+    return _mesh_dir[1]
+
+
+def _remove_process_mesh_dir(only_if_empty: bool = False) -> None:
+    """Remove this process's mesh folder (left alone if ``only_if_empty`` and files are in it)."""
+    global _mesh_dir
+    with _MESH_DIR_LOCK:
+        if _mesh_dir is None or _mesh_dir[0] != os.getpid():
+            return  # none made yet, or a forked child looking at its parent's
+        try:
+            if only_if_empty:
+                _mesh_dir[1].rmdir()
+            else:
+                shutil.rmtree(_mesh_dir[1])
+        except FileNotFoundError:
+            pass
+        except OSError:
+            return  # not empty: a mesh of another Simulation is being loaded
+        _mesh_dir = None
+
+
+def _prepare_mesh_dirs_once() -> None:
+    """At the first Simulation of a process: sweep the mesh folders of dead processes, plan the exit cleanup."""
+    global _prepared_for_pid
+    with _MESH_DIR_LOCK:
+        if _prepared_for_pid == os.getpid():
+            return
+        _prepared_for_pid = os.getpid()
+    atexit.register(_remove_process_mesh_dir)
+    if os.name != "posix":
+        return  # os.kill(pid, 0) probes liveness only on POSIX (on Windows it sends CTRL_C_EVENT)
+    pattern = re.compile(rf"{re.escape(MESH_DIR_PREFIX)}(\d+)_.+")
+    for path in Path(tempfile.gettempdir()).glob(f"{MESH_DIR_PREFIX}*"):
+        match = pattern.fullmatch(path.name)
+        if match is None or _process_alive(int(match[1])):
+            continue
+        try:
+            ours = not path.is_symlink() and path.is_dir() and path.stat().st_uid == os.getuid()
+        except OSError:
+            continue  # gone meanwhile, or unreadable
+        if ours:
+            shutil.rmtree(path, ignore_errors=True)  # another process may be sweeping it too
+
+
+def _process_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists; in doubt, True (its folder is then kept)."""
+    if pid <= 0:
+        return True  # not a pid this module writes; os.kill would address a process group
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True  # it exists under another user, or the number is no pid at all: leave it
+    return True
 
 
 def _write_obj(path: Path, vertices_m: np.ndarray, faces: np.ndarray) -> None:
