@@ -3,24 +3,28 @@
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import EzPickle
 
 from tactile_env.finger import TAXEL_MAX, Finger, FingerConfig, TapResult
 from tactile_env.ground_truth import GroundTruth, ground_truth
 from tactile_env.objects import ObjectMesh, make_object
 from tactile_env.observation import encode_contacts, observation_space
 from tactile_env.reconstruction import IncrementalNaturalNeighbour, padding_points, rmse_mm
-from tactile_env.sim import Simulation
+from tactile_env.sim import Simulation, display_problem
 from tactile_env.workspace import Workspace
 
 RANDOM_SPECS = ("random", "random-test")
+MAX_CONTACTS_LIMIT = 10_000  # the observation and the buffers grow with it (10**9 asked for 22 GB)
+IMAGE_SIZE_PX_RANGE = (16, 4096)  # smallest and largest side of the rgb_array image [px]
 
 
-class TactileExploreEnv(gym.Env):
+class TactileExploreEnv(gym.Env, EzPickle):
     """Active tactile exploration of an object's surface (Jamali et al. 2016).
 
     ## Description
@@ -64,17 +68,28 @@ class TactileExploreEnv(gym.Env):
       ``rounded_block``), a mesh file (``.obj``, ``.stl``, ``.urdf``), ``random`` /
       ``random-test`` (a new procedural shape from the train / test family on every reset) or
       ``random:K`` / ``random-test:K`` (shape K of that family). Default ``arch``.
-    - ``max_contacts``: contacts per episode (default 150, the paper's).
-    - ``render_mode``: None, ``"rgb_array"`` (TinyRenderer image, headless) or ``"human"`` (GUI).
+    - ``max_contacts``: contacts per episode, 1 to ``MAX_CONTACTS_LIMIT`` = 10,000 (default 150,
+      the paper's).
+    - ``render_mode``: None, ``"rgb_array"`` (TinyRenderer image, headless) or ``"human"`` (GUI;
+      it needs a display, else a RuntimeError at construction says to use ``"rgb_array"``).
     - ``workspace``: a :class:`Workspace` (default: the paper's, 80 x 80 query grid).
     - ``finger``: a :class:`FingerConfig` (geometry, taxels, force threshold, speeds).
     - ``contact_noise_m``: std of Gaussian noise on each contact position [m] (default 0).
     - ``taxel_noise``: std of Gaussian noise on the taxel values, in taxel units (default 0).
     - ``random_pose``: random yaw and offset of the object on every reset (default False).
     - ``pose_offset_m``: largest offset along x and y for ``random_pose`` [m] (default 0.01).
-    - ``fit_mesh``, ``mesh_scale``: for mesh files, fit into the workspace (default True) or scale.
+    - ``fit_mesh``, ``mesh_scale``: for mesh files, fit into the workspace (a bool, default True)
+      or scale (None or a finite number > 0).
     - ``ground_truth_spacing_m``: spacing of the benchmark scan [m] (default 0.0025).
-    - ``image_size_px``: side of the ``rgb_array`` image (default 480).
+    - ``image_size_px``: side of the ``rgb_array`` image, an integer in ``IMAGE_SIZE_PX_RANGE`` =
+      16 to 4096 px (default 480).
+
+    Every argument is checked before anything is built, with a TypeError or ValueError that
+    says what is allowed.
+
+    ``copy.deepcopy`` and pickle give a fresh env built from these constructor arguments, with
+    its own physics server (Gymnasium's ``EzPickle``): the episode, the RNG state and an object
+    chosen by ``reset(options=...)`` are not carried over, so reset the copy before using it.
 
     ## Version History
     - v0: initial version.
@@ -99,22 +114,57 @@ class TactileExploreEnv(gym.Env):
         ground_truth_spacing_m: float = 0.0025,
         image_size_px: int = 480,
     ) -> None:
-        if not isinstance(max_contacts, (int, np.integer)) or isinstance(max_contacts, bool) or max_contacts < 1:
-            raise ValueError(f"max_contacts must be a positive integer, got {max_contacts!r}")
+        # Every check comes before anything is allocated or built (the observation space, pybullet).
+        _check_object_spec(object)
+        _check_integer("max_contacts", max_contacts, 1, MAX_CONTACTS_LIMIT)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if workspace is not None and not isinstance(workspace, Workspace):
+            raise TypeError(f"workspace must be a tactile_env.Workspace or None, got {type(workspace).__name__}")
+        if finger is not None and not isinstance(finger, FingerConfig):
+            raise TypeError(f"finger must be a tactile_env.finger.FingerConfig or None, got {type(finger).__name__}")
         for name, value in (
             ("contact_noise_m", contact_noise_m),
             ("taxel_noise", taxel_noise),
             ("pose_offset_m", pose_offset_m),
         ):
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            if not _is_number(value) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not isinstance(ground_truth_spacing_m, (int, float)) or not 0.0005 <= ground_truth_spacing_m <= 0.02:
+        for name, value in (("random_pose", random_pose), ("fit_mesh", fit_mesh)):
+            if not isinstance(value, (bool, np.bool_)):
+                raise TypeError(f"{name} must be True or False, got {value!r}")
+        if mesh_scale is not None:
+            if not _is_number(mesh_scale):
+                raise TypeError(f"mesh_scale must be None or a number, got {type(mesh_scale).__name__}")
+            if not math.isfinite(mesh_scale) or mesh_scale <= 0:
+                raise ValueError(f"mesh_scale must be None or a finite number > 0, got {mesh_scale!r}")
+        if not _is_number(ground_truth_spacing_m) or not 0.0005 <= ground_truth_spacing_m <= 0.02:
             raise ValueError(f"ground_truth_spacing_m must lie in [0.0005, 0.02] m, got {ground_truth_spacing_m!r}")
+        _check_integer("image_size_px", image_size_px, *IMAGE_SIZE_PX_RANGE)
+        if render_mode == "human" and (problem := display_problem()) is not None:
+            # pybullet's GUI would call exit() in C++: the process would end, not raise.
+            raise RuntimeError(
+                f'render_mode="human" opens the pybullet GUI, which needs a display: {problem}. '
+                'Use render_mode="rgb_array" for images without a display.'
+            )
+        # deepcopy and pickle rebuild the env from these arguments, with a physics server of its own.
+        EzPickle.__init__(
+            self,
+            object,
+            max_contacts,
+            render_mode,
+            workspace=workspace,
+            finger=finger,
+            contact_noise_m=contact_noise_m,
+            taxel_noise=taxel_noise,
+            random_pose=random_pose,
+            pose_offset_m=pose_offset_m,
+            fit_mesh=fit_mesh,
+            mesh_scale=mesh_scale,
+            ground_truth_spacing_m=ground_truth_spacing_m,
+            image_size_px=image_size_px,
+        )
         self.workspace = workspace if workspace is not None else Workspace()
-        if not isinstance(self.workspace, Workspace):
-            raise TypeError(f"workspace must be a tactile_env.Workspace, got {type(self.workspace).__name__}")
         self.finger_config = finger if finger is not None else FingerConfig()
         self.object_spec = object
         self.max_contacts = int(max_contacts)
@@ -123,7 +173,7 @@ class TactileExploreEnv(gym.Env):
         self.taxel_noise = float(taxel_noise)
         self.random_pose = bool(random_pose)
         self.pose_offset_m = float(pose_offset_m)
-        self.fit_mesh = fit_mesh
+        self.fit_mesh = bool(fit_mesh)
         self.mesh_scale = mesh_scale
         self.ground_truth_spacing_m = float(ground_truth_spacing_m)
         self.image_size_px = int(image_size_px)
@@ -285,11 +335,7 @@ class TactileExploreEnv(gym.Env):
     # -- internals ---------------------------------------------------------------------------
 
     def _set_object_spec(self, spec: str) -> None:
-        if not isinstance(spec, str) or not spec.strip():
-            raise ValueError(
-                f"object must be a non-empty string (a built-in name, a mesh path or a random spec), got {spec!r}"
-            )
-        spec = spec.strip()
+        spec = _check_object_spec(spec)
         is_family = spec in RANDOM_SPECS
         if is_family and (self.mesh_scale is not None or not self.fit_mesh):
             raise ValueError("fit_mesh and mesh_scale apply to mesh files only, not to procedural objects")
@@ -341,6 +387,27 @@ class TactileExploreEnv(gym.Env):
         maps[1] = np.where(self._sampled, 255, 0).reshape(n, n).astype(np.uint8)
         budget = np.array([1.0 - len(self._contacts_m) / self.max_contacts], dtype=np.float32)
         return {"contacts": contacts, "contact_mask": mask, "maps": maps, "budget_left": budget}
+
+
+def _check_object_spec(spec: Any) -> str:
+    """``spec`` stripped; a TypeError when it is no string, a ValueError when it is blank."""
+    allowed = "a built-in name, a mesh path or a random spec"
+    if not isinstance(spec, str):
+        raise TypeError(f"object must be a string ({allowed}), got {type(spec).__name__}")
+    if not spec.strip():
+        raise ValueError(f"object must be a non-empty string ({allowed}), got {spec!r}")
+    return spec.strip()
+
+
+def _is_number(value: Any) -> bool:
+    """A real number (Python's or numpy's), but not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _check_integer(name: str, value: Any, low: int, high: int) -> None:
+    """A ValueError unless ``value`` is an integer (not a bool) in [low, high]."""
+    if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or not low <= value <= high:
+        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
 
 
 def _posed(mesh: ObjectMesh, yaw_rad: float, offset_xy_m: np.ndarray, workspace: Workspace) -> ObjectMesh:

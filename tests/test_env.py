@@ -1,6 +1,12 @@
 """TactileExplore-v0 as Gymnasium's own env tests check envs: checkers, determinism, spaces, close."""
 
+import copy
 import gc
+import os
+import pickle
+import subprocess
+import sys
+import textwrap
 import warnings
 
 import gymnasium as gym
@@ -10,8 +16,11 @@ import pytest
 import trimesh
 
 import tactile_env
-from tactile_env.env import TactileExploreEnv
+from tactile_env import env as env_module
+from tactile_env.env import MAX_CONTACTS_LIMIT, TactileExploreEnv
+from tactile_env.finger import FingerConfig
 from tactile_env.objects import OBJECT_NAMES
+from tactile_env.sim import MESH_DIR_PREFIX, MESHES_PER_SERVER
 
 
 def _no_warnings(check, *args, **kwargs):
@@ -233,6 +242,131 @@ def test_bad_arguments_fail_at_construction_with_clear_messages(tmp_path):
         tactile_env.Workspace(size_x_m=0.0)
 
 
+BAD_ARGUMENTS = [
+    ({"max_contacts": MAX_CONTACTS_LIMIT + 1}, ValueError, r"max_contacts must be an integer in \[1, 10000\]"),
+    ({"max_contacts": 10**9}, ValueError, "max_contacts"),
+    ({"max_contacts": True}, ValueError, "max_contacts"),
+    ({"image_size_px": -5}, ValueError, r"image_size_px must be an integer in \[16, 4096\]"),
+    ({"image_size_px": 0}, ValueError, "image_size_px"),
+    ({"image_size_px": 4097}, ValueError, "image_size_px"),
+    ({"image_size_px": 96.0}, ValueError, "image_size_px"),
+    ({"finger": "x"}, TypeError, "finger must be a tactile_env.finger.FingerConfig or None"),
+    ({"workspace": (0.13, 0.1, 0.06)}, TypeError, "workspace must be a tactile_env.Workspace"),
+    ({"fit_mesh": "no"}, TypeError, "fit_mesh must be True or False"),
+    ({"fit_mesh": 0}, TypeError, "fit_mesh"),
+    ({"random_pose": 1}, TypeError, "random_pose must be True or False"),
+    ({"mesh_scale": "0.001"}, TypeError, "mesh_scale must be None or a number"),
+    ({"mesh_scale": 0.0}, ValueError, "mesh_scale must be None or a finite number > 0"),
+    ({"mesh_scale": -1}, ValueError, "mesh_scale"),
+    ({"mesh_scale": float("nan")}, ValueError, "mesh_scale"),
+    ({"mesh_scale": float("inf")}, ValueError, "mesh_scale"),
+    ({"contact_noise_m": True}, ValueError, "contact_noise_m must be a finite number >= 0"),
+    ({"taxel_noise": "1"}, ValueError, "taxel_noise"),
+    ({"ground_truth_spacing_m": float("nan")}, ValueError, "ground_truth_spacing_m"),
+    ({"object": 3}, TypeError, "object must be a string"),
+    ({"object": "  "}, ValueError, "object must be a non-empty string"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "error", "match"), BAD_ARGUMENTS)
+def test_each_bad_argument_is_refused_before_anything_is_built(monkeypatch, kwargs, error, match):
+    def built(*args, **kwargs):
+        raise AssertionError("something was built before the arguments were checked")
+
+    for name in ("Simulation", "observation_space", "make_object"):
+        monkeypatch.setattr(env_module, name, built)
+    with pytest.raises(error, match=match):
+        TactileExploreEnv(**kwargs)
+
+
+def test_the_limits_themselves_are_accepted():
+    env = TactileExploreEnv(
+        max_contacts=np.int64(MAX_CONTACTS_LIMIT),
+        image_size_px=16,
+        finger=FingerConfig(),
+        random_pose=np.True_,
+        contact_noise_m=np.float32(0.001),
+    )
+    assert env.observation_space["contact_mask"].shape == (MAX_CONTACTS_LIMIT,)
+    env.close()
+    TactileExploreEnv(render_mode="rgb_array", image_size_px=4096, max_contacts=1).close()
+
+
+def test_human_rendering_without_a_display_raises_and_leaves_nothing_behind(monkeypatch, tmp_path):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(RuntimeError, match='Use render_mode="rgb_array"'):
+        TactileExploreEnv(render_mode="human")
+    # pybullet used to call exit() here: a fresh interpreter must live on after the error.
+    code = """
+        import os
+        from tactile_env.env import TactileExploreEnv
+        try:
+            TactileExploreEnv(render_mode="human")
+        except RuntimeError as error:
+            print("raised:", error)
+        print("alive")
+    """
+    environ = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    result = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        env={**environ, "TMPDIR": str(tmp_path)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    assert 'raised: render_mode="human"' in result.stdout and "alive" in result.stdout
+    assert list(tmp_path.glob(f"{MESH_DIR_PREFIX}*")) == []
+
+
+def test_a_deep_copy_has_its_own_physics_server_and_the_original_lives_on():
+    env = TactileExploreEnv(object="block", max_contacts=6, contact_noise_m=0.0005)
+    reference = _rollout(env, 3, 4)
+    twin = copy.deepcopy(env)
+    assert twin._simulation is not env._simulation
+    assert twin._simulation.client_id != env._simulation.client_id
+    # A copy is a fresh env of the same settings: reset, it repeats the original's episode.
+    assert _same(_rollout(twin, 3, 4), reference)
+    del twin
+    gc.collect()
+    *_, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info["n_contacts"] == 5
+    env.close()
+
+
+def test_a_pickled_env_comes_back_with_its_settings_and_a_server_of_its_own():
+    kwargs = {
+        "object": "ridge",
+        "max_contacts": 4,
+        "random_pose": True,
+        "taxel_noise": 1.0,
+        "finger": FingerConfig(force_threshold_n=0.2),
+        "workspace": tactile_env.Workspace(query_grid_n=40),
+        "ground_truth_spacing_m": 0.005,
+    }
+    env = TactileExploreEnv(**kwargs)
+    clone = pickle.loads(pickle.dumps(env))
+    for name in ("object_spec", "max_contacts", "random_pose", "taxel_noise", "finger_config", "workspace"):
+        assert getattr(clone, name) == getattr(env, name)
+    assert clone._simulation.client_id != env._simulation.client_id
+    assert _same(_rollout(clone, 5, 4), _rollout(env, 5, 4))
+    clone.close()
+    env.close()
+
+
+def test_a_deep_copy_of_a_made_env_keeps_both_working():
+    wrapped = gym.make("TactileExplore-v0", max_contacts=3)
+    twin = copy.deepcopy(wrapped)
+    twin.reset(seed=0)
+    twin.step(np.zeros(2, dtype=np.float32))
+    del twin
+    gc.collect()
+    wrapped.reset(seed=0)
+    *_, info = wrapped.step(np.zeros(2, dtype=np.float32))
+    assert info["n_contacts"] == 1
+    wrapped.close()
+
+
 def test_rgb_array_render_shows_the_scene_and_contacts():
     env = gym.make("TactileExplore-v0", render_mode="rgb_array", max_contacts=5, image_size_px=96)
     env.reset(seed=0)
@@ -259,26 +393,54 @@ def _rss_mb():
         return int(statm.read().split()[1]) * 4096 / 2**20
 
 
-def test_creating_and_closing_200_envs_leaves_memory_flat_and_no_client_connected():
+def test_creating_and_closing_500_envs_leaves_memory_flat_and_no_client_connected():
     clients = []
 
     def cycle(n):
         for k in range(n):
-            # Each env loads an object and taps once, alternating objects, so the meshes and
-            # scans that an env holds are part of what must be freed.
+            # Each env loads an object into its own physics server, alternating objects, so the
+            # meshes and scans that an env holds are part of what must be freed. Every tenth
+            # also taps (a step costs ~40 ms, mostly the first reconstruction, not pybullet).
             env = TactileExploreEnv(object=("arch", "block")[k % 2], max_contacts=2)
             env.reset(seed=k)
-            env.step(np.zeros(2, dtype=np.float32))
+            if k % 10 == 0:
+                env.step(np.zeros(2, dtype=np.float32))
             clients.append(env._simulation.client_id)
             env.close()
         gc.collect()
 
     cycle(20)  # warm-up: caches, allocator arenas
     start_mb = _rss_mb()
-    cycle(180)
+    cycle(480)
     growth_mb = _rss_mb() - start_mb
-    assert growth_mb < 30.0, f"memory grew by {growth_mb:.1f} MB over 180 envs"
+    assert growth_mb < 30.0, f"memory grew by {growth_mb:.1f} MB over 480 envs"
     assert not any(pybullet.isConnected(physicsClientId=c) for c in clients)
+
+
+@pytest.mark.slow  # ~10 s, most of it the 70 benchmark scans; tests/test_sim.py taps the same in ~2 s
+def test_more_than_two_servers_of_mesh_files_are_each_tapped_as_themselves(tmp_path):
+    # Box files of distinct heights, one after another into one env: past MESHES_PER_SERVER the
+    # physics server is replaced, and box 33 was once simulated as box 1 (pybullet's file cache).
+    # A small workspace keeps each scene's ray grid and benchmark scan cheap.
+    workspace = tactile_env.Workspace(size_x_m=0.02, size_y_m=0.02, query_grid_n=2)
+    heights_m = 0.005 + 0.0005 * np.arange(2 * MESHES_PER_SERVER + 6)
+    paths = []
+    for k, height_m in enumerate(heights_m):
+        box = trimesh.creation.box(extents=[0.012, 0.012, height_m])
+        box.apply_translation([0.01, 0.01, 0.5 * height_m])
+        paths.append(str(tmp_path / f"box_{k}.obj"))
+        box.export(paths[-1])
+    env = TactileExploreEnv(
+        object=paths[0], fit_mesh=False, workspace=workspace, ground_truth_spacing_m=0.02, max_contacts=1
+    )
+    tapped_m = []
+    for path in paths:
+        env.reset(seed=0, options={"object": path})
+        *_, info = env.step(np.zeros(2, dtype=np.float32))  # the workspace centre, on the box
+        assert info["on_object"]
+        tapped_m.append(info["contact"][2])
+    env.close()
+    np.testing.assert_allclose(tapped_m, heights_m, atol=1e-6)
 
 
 def test_changing_the_object_at_every_reset_leaves_memory_flat():
