@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from tactile_env.finger import TAXEL_MAX, Finger, FingerConfig, TapResult
+from tactile_env.finger import CONTACT_REPORTS, TAXEL_MAX, Finger, FingerConfig, TapResult
 from tactile_env.ground_truth import GroundTruth, ground_truth
 from tactile_env.objects import ObjectMesh, make_object
 from tactile_env.observation import encode_contacts, observation_space
@@ -74,6 +74,13 @@ class TactileExploreEnv(gym.Env, EzPickle):
       it needs a display, else a RuntimeError at construction says to use ``"rgb_array"``).
     - ``workspace``: a :class:`Workspace` (default: the paper's, 80 x 80 query grid).
     - ``finger``: a :class:`FingerConfig` (geometry, taxels, force threshold, speeds).
+    - ``contact_report``: which point of a tap is the contact (:data:`tactile_env.finger.CONTACT_REPORTS`):
+      ``"surface"`` (default), the point of the surface the pad touched; or ``"fingertip"``, the
+      fingertip frame's position at detection, what a robot's forward kinematics report (the
+      authors' code uses ``Finger::getPositionCorrected``); beside a wall the two lie several mm
+      apart. The benchmark surface is scanned the same way, so it stays what the finger can
+      measure. The default keeps the meaning of v0's contacts, with which every published table
+      of v0 was made; ``"fingertip"`` is the harder, more realistic setting.
     - ``contact_noise_m``: std of Gaussian noise on each contact position [m] (default 0).
     - ``taxel_noise``: std of Gaussian noise on the taxel values, in taxel units (default 0).
     - ``random_pose``: random yaw and offset of the object on every reset (default False).
@@ -105,6 +112,7 @@ class TactileExploreEnv(gym.Env, EzPickle):
         *,
         workspace: Workspace | None = None,
         finger: FingerConfig | None = None,
+        contact_report: str = "surface",
         contact_noise_m: float = 0.0,
         taxel_noise: float = 0.0,
         random_pose: bool = False,
@@ -123,6 +131,8 @@ class TactileExploreEnv(gym.Env, EzPickle):
             raise TypeError(f"workspace must be a tactile_env.Workspace or None, got {type(workspace).__name__}")
         if finger is not None and not isinstance(finger, FingerConfig):
             raise TypeError(f"finger must be a tactile_env.finger.FingerConfig or None, got {type(finger).__name__}")
+        if not isinstance(contact_report, str) or contact_report not in CONTACT_REPORTS:
+            raise ValueError(f"contact_report must be one of {list(CONTACT_REPORTS)}, got {contact_report!r}")
         for name, value in (
             ("contact_noise_m", contact_noise_m),
             ("taxel_noise", taxel_noise),
@@ -155,6 +165,7 @@ class TactileExploreEnv(gym.Env, EzPickle):
             render_mode,
             workspace=workspace,
             finger=finger,
+            contact_report=contact_report,
             contact_noise_m=contact_noise_m,
             taxel_noise=taxel_noise,
             random_pose=random_pose,
@@ -169,6 +180,7 @@ class TactileExploreEnv(gym.Env, EzPickle):
         self.object_spec = object
         self.max_contacts = int(max_contacts)
         self.render_mode = render_mode
+        self.contact_report = contact_report
         self.contact_noise_m = float(contact_noise_m)
         self.taxel_noise = float(taxel_noise)
         self.random_pose = bool(random_pose)
@@ -225,7 +237,9 @@ class TactileExploreEnv(gym.Env, EzPickle):
         if mesh.cache_key() != self._scene_key:
             self._simulation.set_object(mesh.vertices_m, mesh.faces)
             self._finger.prepare_scene(mesh.cache_key())
-            self.truth = ground_truth(self._finger, mesh.cache_key(), self.ground_truth_spacing_m)
+            self.truth = ground_truth(
+                self._finger, mesh.cache_key(), self.ground_truth_spacing_m, contact_report=self.contact_report
+            )
             self._scene_key = mesh.cache_key()
         self.mesh = mesh
         self._finger.reset_hand()
@@ -363,8 +377,8 @@ class TactileExploreEnv(gym.Env, EzPickle):
         return mesh
 
     def _observe(self, result: TapResult) -> tuple[np.ndarray, np.ndarray]:
-        """The sensed contact and taxels: the true ones plus the configured noise."""
-        contact_m = result.contact_m.copy()
+        """The sensed contact (as ``contact_report`` says) and taxels, plus the configured noise."""
+        contact_m = result.reported_m(self.contact_report).copy()
         taxels = result.taxels.copy()
         if self.contact_noise_m > 0.0:
             contact_m += self.np_random.normal(0.0, self.contact_noise_m, size=3)

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Every benchmark table of the README, from scratch, into results/ and then docs/.
+# Run from the repository root after `make install`: bash docs/make_benchmarks.sh
+# On this project's 2-core machine it takes about half an hour; an interrupted run resumes
+# where it stopped (each finished run is kept in results/NAME/runs/).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bench=".venv/bin/tactile-explore benchmark"
+common=(--runs 10 --contacts 150 --jobs 2)
+test_family="random-test:0,random-test:1,random-test:2,random-test:3,random-test:4"
+
+# The paper's protocol: six objects x three agents x 10 runs x 150 contacts.
+$bench --objects all --agents random,gpr,gpc "${common[@]}" --out results/paper_benchmark
+
+# Every agent on the same seeds, the GP agents without their border prior (the first version) too.
+$bench --objects all "${common[@]}" --out results/all_agents_benchmark \
+    --agents random,gpr,gpc,gpr:no_border_prior,gpc:no_border_prior,gpc:authors_code,grid,oracle,learned
+
+# The procedural test family (shapes no agent was tuned or trained on).
+$bench --objects "$test_family" --agents random,gpr,gpc,grid,oracle,learned "${common[@]}" \
+    --out results/test_family_benchmark
+
+# Robustness: the paper's protocol with the fingertip reported, with 1 mm contact noise, with random pose.
+$bench --objects all --agents random,gpr,gpc "${common[@]}" --out results/robust_fingertip \
+    --env-kwargs contact_report=fingertip
+$bench --objects all --agents random,gpr,gpc "${common[@]}" --out results/robust_noise_1mm \
+    --env-kwargs contact_noise_m=0.001
+$bench --objects all --agents random,gpr,gpc "${common[@]}" --out results/robust_random_pose \
+    --env-kwargs random_pose=True
+
+for name in paper_benchmark all_agents_benchmark test_family_benchmark robust_fingertip robust_noise_1mm \
+    robust_random_pose; do
+    mkdir -p "docs/$name"
+    cp "results/$name/summary.md" "results/$name/summary.json" "results/$name/rmse_curves.png" \
+        "results/$name/contact_locations.png" "docs/$name/"
+    gzip -9 -n -c "results/$name/results.csv" > "docs/$name/results.csv.gz"
+done
