@@ -195,6 +195,20 @@ def demo(args: argparse.Namespace) -> int:
     return benchmark(namespace)
 
 
+def cache(args: argparse.Namespace) -> int:
+    """Show (or with --clear, empty) the disk cache of benchmark scans."""
+    from tactile_env.ground_truth import cache_info, clear_cache
+
+    if args.clear:
+        print(f"removed {clear_cache()} scan(s)")
+    info = cache_info()
+    print(
+        f"{info['cache_dir']}: {info['n_files']} scan(s), {info['total_bytes'] / 1e6:.1f} MB of at most "
+        f"{info['max_bytes'] / 1e6:.0f} MB (TACTILE_ENV_CACHE_MAX_BYTES; the least recently used go first)"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tactile-explore", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -246,6 +260,10 @@ def build_parser() -> argparse.ArgumentParser:
     one.add_argument("--video", default=None, help="write a GIF of the episode here")
     one.add_argument("--frame-every", type=_positive, default=1, help="one video frame every N contacts")
     one.set_defaults(handler=run)
+
+    stored = commands.add_parser("cache", help="the disk cache of benchmark scans: its folder, size and bound")
+    stored.add_argument("--clear", action="store_true", help="remove every stored scan first")
+    stored.set_defaults(handler=cache)
 
     short = commands.add_parser("demo", help="a short version of the paper benchmark")
     short.add_argument("--out", default="results/demo")

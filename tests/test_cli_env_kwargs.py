@@ -62,3 +62,14 @@ def test_env_kwargs_enter_the_run_identity_and_the_summary(tmp_path) -> None:
     assert summary["env_kwargs"] == {"contact_noise_m": 0.002}
     assert summary["reference_agent"] == "grid"
     assert "rmse_at_3_p_vs_reference" in summary["objects"]["arch"]["random"]
+
+
+def test_cache_command_reports_and_clears_the_scans(tmp_path, monkeypatch, capsys) -> None:
+    monkeypatch.setenv("TACTILE_ENV_CACHE_DIR", str(tmp_path))
+    (tmp_path / "ground_truth_0123.npz").write_bytes(b"x" * 1000)
+    assert main(["cache"]) == 0
+    assert "1 scan(s)" in capsys.readouterr().out
+    assert main(["cache", "--clear"]) == 0
+    out = capsys.readouterr().out
+    assert "removed 1 scan(s)" in out and "0 scan(s)" in out
+    assert not list(tmp_path.glob("ground_truth_*.npz"))
