@@ -41,26 +41,22 @@ def bootstrap_ci(values: np.ndarray, confidence_level: float = CONFIDENCE_LEVEL)
     with warnings.catch_warnings():
         # BCa's acceleration is undefined for some tiny or tied samples; the percentile interval stands in then
         warnings.simplefilter("ignore", stats.DegenerateDataWarning)
-        result = stats.bootstrap(
-            (values,),
-            np.mean,
-            confidence_level=confidence_level,
-            n_resamples=BOOTSTRAP_RESAMPLES,
-            method="BCa",
-            random_state=np.random.default_rng(BOOTSTRAP_SEED),
-        )
-        low, high = result.confidence_interval
+        low, high = _bootstrap(values, confidence_level, "BCa")
         if not (np.isfinite(low) and np.isfinite(high)):
-            result = stats.bootstrap(
-                (values,),
-                np.mean,
-                confidence_level=confidence_level,
-                n_resamples=BOOTSTRAP_RESAMPLES,
-                method="percentile",
-                random_state=np.random.default_rng(BOOTSTRAP_SEED),
-            )
-            low, high = result.confidence_interval
+            low, high = _bootstrap(values, confidence_level, "percentile")
     return float(low), float(high)
+
+
+def _bootstrap(values: np.ndarray, confidence_level: float, method: str) -> tuple[float, float]:
+    result = stats.bootstrap(
+        (values,),
+        np.mean,
+        confidence_level=confidence_level,
+        n_resamples=BOOTSTRAP_RESAMPLES,
+        method=method,
+        random_state=np.random.default_rng(BOOTSTRAP_SEED),
+    )
+    return result.confidence_interval.low, result.confidence_interval.high
 
 
 def paired_wilcoxon_p(values: np.ndarray, reference: np.ndarray) -> float | None:
