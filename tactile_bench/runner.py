@@ -42,8 +42,11 @@ from typing import Any, TextIO
 
 import numpy as np
 
+import agents as agents_registry
 from agents.learned import SHIPPED_POLICY
+from tactile_env.ground_truth import GROUND_TRUTH_VERSION
 from tactile_env.objects import MESH_SUFFIXES
+from tactile_env.workspace import Workspace
 
 try:
     import fcntl
@@ -54,6 +57,11 @@ RESULT_COLUMNS = (
     "object", "agent", "run", "seed", "step", "x", "y", "z", "rmse_mm", "start_rmse_mm", "on_object", "taps",
     "robot_time_s", "total_robot_time_s", "decision_ms", "waypoint_x", "waypoint_y",
 )  # fmt: skip
+
+#: Bump when what a run's rows mean changes without a change of its settings (the env's tapping
+#: or reward, an agent's behaviour behind the same parameters): older run files are then not reused.
+#: 2: the mesh-cache fix and the GP agents' border prior.
+RESULTS_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -75,14 +83,25 @@ class RunSpec:
     contacts: int
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     content_hashes: tuple[tuple[str, str], ...] = ()
+    agent_params: str = ""
 
     @property
     def file_name(self) -> str:
-        """Names everything the run's rows depend on, so a resume never reuses a run made otherwise."""
+        """Names everything the run's rows depend on, so a resume never reuses a run made otherwise.
+
+        That is the seed, the budget, the env arguments, the agent's resolved parameters (so a
+        changed default is a new run), the files read, and the versions of the results and of
+        the benchmark scans.
+        """
         safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in f"{self.object}__{self.agent}")
-        settings: dict[str, Any] = {"seed": self.seed, "contacts": self.contacts, "env": self.env_kwargs}
-        if self.content_hashes:  # only then, so the names of runs that read no file stay as they were
-            settings["files"] = dict(self.content_hashes)
+        settings: dict[str, Any] = {
+            "seed": self.seed,
+            "contacts": self.contacts,
+            "env": self.env_kwargs,
+            "agent": self.agent_params,
+            "files": dict(self.content_hashes),
+            "versions": {"results": RESULTS_VERSION, "ground_truth": GROUND_TRUTH_VERSION},
+        }
         digest = hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
         return f"{safe}__run{self.run:03d}__{digest}.csv"
 
@@ -101,6 +120,7 @@ def plan(objects: Sequence[str], agents: Sequence[str], runs: int, contacts: int
     """
     object_hashes = {obj: _content_hashes(object_files(obj)) for obj in dict.fromkeys(objects)}
     agent_hashes = {agent: _content_hashes(agent_files(agent)) for agent in dict.fromkeys(agents)}
+    agent_params = {agent: agent_description(agent) for agent in dict.fromkeys(agents)}
     return [
         RunSpec(
             obj,
@@ -110,11 +130,24 @@ def plan(objects: Sequence[str], agents: Sequence[str], runs: int, contacts: int
             contacts,
             dict(env_kwargs or {}),
             object_hashes[obj] + agent_hashes[agent],
+            agent_params[agent],
         )
         for obj in objects
         for run in range(runs)
         for agent in agents
     ]
+
+
+def agent_description(agent_spec: str) -> str:
+    """The resolved parameters of a fixed agent spec (``repr`` of the agent: defaults and preset).
+
+    Empty for ``learned``, whose policy files are hashed instead. An unknown agent or preset
+    raises ValueError here, before any run.
+    """
+    name, _, argument = agent_spec.partition(":")
+    if name == "learned":
+        return ""
+    return repr(agents_registry.make(name, Workspace(), preset=argument or None))
 
 
 def object_files(object_spec: str) -> list[Path]:
@@ -178,12 +211,10 @@ def _sha256(path: Path) -> str:
 
 def make_agent(agent_spec: str, env: Any, seed: int):
     """``name`` or ``name:ARG``: ARG is a model path for ``learned`` (none: the shipped policy), a preset otherwise."""
-    import agents
-
     name, _, argument = agent_spec.partition(":")
     if name == "learned":
-        return agents.make(name, env, seed=seed, **({"path": argument} if argument else {}))
-    return agents.make(name, env, seed=seed, preset=argument or None)
+        return agents_registry.make(name, env, seed=seed, **({"path": argument} if argument else {}))
+    return agents_registry.make(name, env, seed=seed, preset=argument or None)
 
 
 def run_episode(spec: RunSpec) -> list[dict[str, Any]]:

@@ -381,16 +381,31 @@ def test_run_names_follow_the_content_of_urdf_meshes_and_model_files(tmp_path):
     assert len({name for pair in seen for name in pair}) == 11
 
 
-def test_run_names_of_built_in_objects_and_agents_are_unchanged():
-    # The names these settings had before content hashes, so existing results stay valid.
+def test_first_version_run_files_are_not_reused():
+    # The names these settings had in the first version, whose runs had the mesh-cache bug and
+    # GP agents without the border prior: a resume into an old --out must redo them.
     names = [s.file_name for s in plan(["arch", "block"], ["random", "gpc:authors_code"], 1, 5, 0)]
-    assert names == [
+    first_version = {
         "arch__random__run000__333f2169a7.csv",
         "arch__gpc_authors_code__run000__333f2169a7.csv",
         "block__random__run000__12754a5443.csv",
         "block__gpc_authors_code__run000__12754a5443.csv",
-    ]
+    }
+    assert len(names) == 4 and not set(names) & first_version
     assert all(s.content_hashes == () for s in plan(["arch", "random:3"], ["random"], 1, 5, 0))
+
+
+def test_run_names_follow_the_agents_resolved_parameters_and_the_versions(monkeypatch):
+    from tactile_bench import runner
+
+    (default,) = plan(["arch"], ["gpc"], 1, 5, 0)
+    (ablation,) = plan(["arch"], ["gpc:no_border_prior"], 1, 5, 0)
+    assert "border_prior=True" in default.agent_params and "border_prior=False" in ablation.agent_params
+    before = default.file_name
+    monkeypatch.setattr(runner, "RESULTS_VERSION", runner.RESULTS_VERSION + 1)
+    assert default.file_name != before
+    with pytest.raises(ValueError, match="unknown preset"):
+        plan(["arch"], ["gpc:nope"], 1, 5, 0)
 
 
 def test_cli_benchmark_counts_only_valid_run_files_as_done(copy_of, capsys):
