@@ -22,6 +22,7 @@ from tactile_bench.statistics import (
     paired_wilcoxon_p,
     sample_std,
 )
+from tactile_env.objects import MESH_SUFFIXES
 
 CHECKPOINTS = (25, 50, 100, 150)
 AVERAGE = "average"
@@ -159,9 +160,6 @@ def _run_name(key: tuple[str, str, str]) -> str:
     return f"(object {obj!r}, agent {agent!r}, run {run})"
 
 
-MESH_SUFFIXES = (".obj", ".stl", ".urdf")
-
-
 def object_labels(objects: list[str]) -> dict[str, str]:
     """How tables and plots name each object spec: a mesh file by its stem (``meshes/mug.obj`` -> ``mug``).
 
@@ -198,12 +196,15 @@ def _per_run(curves: Curves, obj: str, agent: str, column: int) -> dict:
     if obj != AVERAGE:
         key = (obj, agent)
         return dict(zip(curves.run_ids[key].tolist(), curves.rmse_mm[key][:, column].tolist(), strict=True))
+    # the runs the average row's mean is made of: those finished on every object
+    keys = [(each, agent) for each in curves.objects]
+    if any(key not in curves.rmse_mm for key in keys):
+        return {}
+    common = set.intersection(*(set(curves.run_ids[key].tolist()) for key in keys))
     values = {}
-    for each in curves.objects:
-        key = (each, agent)
-        if key in curves.rmse_mm:
-            runs, column_mm = curves.run_ids[key].tolist(), curves.rmse_mm[key][:, column].tolist()
-            values.update({(each, run): value for run, value in zip(runs, column_mm, strict=True)})
+    for each, key in zip(curves.objects, keys, strict=True):
+        runs, column_mm = curves.run_ids[key].tolist(), curves.rmse_mm[key][:, column].tolist()
+        values.update({(each, run): v for run, v in zip(runs, column_mm, strict=True) if run in common})
     return values
 
 

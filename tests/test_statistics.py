@@ -127,3 +127,13 @@ def test_mesh_objects_are_named_by_their_file_stem() -> None:
     summary = summarise(curves, target_rmse_mm=3.0)
     assert list(summary["objects"]) == ["mug", "arch", "a/cup.stl", "b/cup.stl", AVERAGE]
     assert summary["object_specs"]["mug"] == "meshes/mug.obj"
+
+
+def test_the_average_rows_p_value_pairs_the_runs_its_mean_is_made_of() -> None:
+    curves = synthetic_curves(6, {"gpc": 0.0, "random": 0.5})
+    # run 4 of random on block failed: the average row's mean drops run 4, and so must its test
+    key = ("block", "random")
+    keep = curves.run_ids[key] != 4
+    curves.rmse_mm[key], curves.run_ids[key] = curves.rmse_mm[key][keep], curves.run_ids[key][keep]
+    average = summarise(curves, target_rmse_mm=3.0, reference="gpc")["objects"][AVERAGE]["random"]
+    assert average["runs"] == 5 and average["rmse_at_150_pairs"] == 10
