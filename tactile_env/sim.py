@@ -28,6 +28,7 @@ import shutil
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -61,6 +62,7 @@ RAY_BATCH_SIZE = 16_000  # pybullet returns at most 16383 hits per rayTestBatch 
 TABLE_NAME = "table"
 MESHES_PER_SERVER = 32  # object meshes one physics server loads before it is replaced (to free them)
 OBJECT_NAME = "object"
+SWEEP_MIN_AGE_S = 60.0  # a dead process's mesh folder is swept only once it is this old [s]
 MESH_DIR_PREFIX = "tactile_env_meshes_pid"  # then "<pid>_<random>": the pid tells whether its owner runs
 
 _MESH_FILE_NUMBERS = itertools.count(1)  # never reset: pybullet must never see a mesh path twice
@@ -366,7 +368,11 @@ def _prepare_mesh_dirs_once() -> None:
         if match is None or _process_alive(int(match[1])):
             continue
         try:
-            ours = not path.is_symlink() and path.is_dir() and path.stat().st_uid == os.getuid()
+            status = path.lstat()
+            # a minute's age too: where /tmp is shared between pid namespaces (containers), a pid
+            # that looks dead here may be alive there, and its folder in use
+            ours = path.is_dir() and not path.is_symlink() and status.st_uid == os.getuid()
+            ours = ours and time.time() - status.st_mtime > SWEEP_MIN_AGE_S
         except OSError:
             continue  # gone meanwhile, or unreadable
         if ours:

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ import trimesh
 
 from tactile_env import Workspace, sim
 from tactile_env.finger import Finger, FingerConfig
-from tactile_env.sim import MESH_DIR_PREFIX, MESHES_PER_SERVER, Simulation
+from tactile_env.sim import MESH_DIR_PREFIX, MESHES_PER_SERVER, SWEEP_MIN_AGE_S, Simulation
 
 CENTRE_XY_M = np.array([0.065, 0.05])
 NO_SUCH_PID = 2**22 + 1  # above Linux's largest pid_max (PID_MAX_LIMIT = 2**22) and macOS's 99999
@@ -157,15 +158,21 @@ def test_mesh_folders_of_dead_processes_are_swept_and_live_ones_kept(tmp_path):
     assert crashed.returncode == 3, crashed.stderr
     left = [p for p in tmp_path.iterdir() if p not in (dead, alive, foreign)]
     assert len(left) == 1 and left[0].name.startswith(MESH_DIR_PREFIX)  # what the crash left behind
+    # A dead pid's folder younger than SWEEP_MIN_AGE_S is kept (its pid may live in another namespace).
+    young = tmp_path / f"{MESH_DIR_PREFIX}{NO_SUCH_PID}_young"
+    young.mkdir()
+    old_s = time.time() - SWEEP_MIN_AGE_S - 10.0
+    for folder in (dead, alive, foreign, left[0]):
+        os.utime(folder, (old_s, old_s))
 
     clean = _run_python(LOAD_A_MESH, tmp_path)
     assert clean.returncode == 0, clean.stderr
     # While the second process ran, the first one's folder and the dead pid's were gone.
     seen = json.loads(clean.stdout)
     assert dead.name not in seen and left[0].name not in seen
-    assert alive.name in seen and foreign.name in seen
+    assert alive.name in seen and foreign.name in seen and young.name in seen
     # And at its exit the second process removed its own folder.
-    assert sorted(tmp_path.iterdir()) == sorted([alive, foreign])
+    assert sorted(tmp_path.iterdir()) == sorted([alive, foreign, young])
 
 
 def test_gui_without_a_display_raises_instead_of_exiting(monkeypatch):
