@@ -64,10 +64,7 @@ def class_band_count(
 def scheduled_band_count(n_contacts: int, band_schedule: Sequence[tuple[int, int]]) -> int:
     """Number of classes from a table of (fewer_than_contacts, n_classes) rows; the last row holds beyond its end.
 
-    The authors' released code grows the bands 1, 3, 6, 9, 12 "at 15, 30, 45, 60, 75 contacts",
-    read as ((15, 1), (30, 3), (45, 6), (60, 9), (75, 12)): 1 band for n < 15, 3 for 15..29,
-    6 for 30..44, 9 for 45..59, 12 from 60 on. This reading pairs each count with the contact
-    number up to which it holds, so that every n has a count without inventing one.
+    :data:`AUTHORS_BAND_SCHEDULE` is the authors' code written as such a table.
     """
     for fewer_than, n_classes in band_schedule:
         if n_contacts < fewer_than:
@@ -120,9 +117,9 @@ def abs_score_confidence(
 def authors_start_band(n_bins: int) -> int:
     """The lowest band (0-based) whose uncertainty the authors' P_c reads, for their ``nBins``.
 
-    ``updateNBins`` in ``matlab-object-surface-exloration-simulation/@surfaceModelActiveGP/updateModel.m``
-    (commit cfe7520) sets ``startBin`` (1-based) to 2 when nBins becomes 3 and to 3 from nBins 6 on:
-    the table's band, and then the band above it, are left out of P_c.
+    ``updateNBins`` in ``@surfaceModelActiveGP/updateModel.m`` (:data:`AUTHORS_CODE_SOURCE`) sets
+    ``startBin`` (1-based) to 2 when nBins becomes 3 and to 3 from nBins 6 on: the table's band,
+    and then the band above it, are left out of P_c.
     """
     return 0 if n_bins < 3 else 1 if n_bins < 6 else 2
 
@@ -162,11 +159,6 @@ CONFIDENCES: dict[str, Callable[[np.ndarray, np.ndarray, int], np.ndarray]] = {
 }
 
 
-def max_normalised(values: np.ndarray) -> np.ndarray:
-    """values / max(values) (0 where the maximum is 0)."""
-    return _normalised(values)
-
-
 def min_max_normalised(values: np.ndarray) -> np.ndarray:
     """(values - min) / (max - min) (0 where all are equal): the authors' ``normalise``."""
     low, span = float(np.min(values)), float(np.ptp(values))
@@ -175,10 +167,15 @@ def min_max_normalised(values: np.ndarray) -> np.ndarray:
 
 #: Scalings of the regression variance into the exploration map, P_r = 1 - scaled variance.
 VARIANCE_SCALINGS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-    "max": max_normalised,
+    "max": _normalised,
     "min_max": min_max_normalised,
 }
 
+
+#: Where the ``authors_code`` preset is read from: tacman-fp7/object-surface-exploration, master at
+#: commit 42f8910, folder ``matlab-object-surface-exloration-simulation/`` (the active-GP files there
+#: are those of commit cfe7520, June 2016, which kept them under ``matlabScripts/``).
+AUTHORS_CODE_SOURCE = "tacman-fp7/object-surface-exploration@42f8910:matlab-object-surface-exloration-simulation/"
 
 #: The authors' class count by contact count, as (fewer_than_contacts, n_classes) rows of
 #: :func:`scheduled_band_count`: 2 classes up to 32 contacts, 4 for 33-47, 7 for 48-62, 10 for
@@ -247,8 +244,7 @@ class GPCAgent(GPAgentBase):
         "paper": {},
         "no_border_prior": {"border_prior": False},
         "authors_code": {
-            # matlab-object-surface-exloration-simulation/@surfaceModelActiveGP/ at commit cfe7520, the
-            # version of the paper's runs: surfaceModelActiveGP.m sets lRate = 0.025
+            # AUTHORS_CODE_SOURCE: surfaceModelActiveGP.m sets lRate = 0.025
             "alpha": 0.025,
             # updateNBins (updateModel.m): nBins = 1, 3, 6, 9, 12 once n > 15 k + 2 real contacts, and
             # binContacts.m cuts the heights into nBins + 1 bands (the top one without a column)
@@ -258,7 +254,9 @@ class GPCAgent(GPAgentBase):
             # surfaceModelRandom.m: the first point is the centre of the object's box, then the model
             "first_waypoint": "centre",
             "n_random_initial": 1,
-            # addPaddingPoints.m: 4 nPoints - 4 = 316 border points at table height (nPoints = 80)
+            # addPaddingPoints.m: 4 nPoints - 4 = 316 border points (nPoints = 80 in surfaceModelRandom.m at
+            # 42f8910; the paper's 150-contact runs used nPoints = 60, 236 points), at the height of the
+            # nearest point of their table-extended scan, i.e. table height
             "border_prior_sites_per_side": 79,
             # getGPModel (updateModel.m): GURLS hold-out with nholdouts = 1 and hoproportion = 0.1
             "model_selection": HoldoutCV(n_splits=1, validation_fraction=0.1),
