@@ -579,13 +579,15 @@ def _wait_for_an_update(out: Path, still_running) -> None:
     deadline = time.monotonic() + 120
     while _monitor_rows(out) < 8 and still_running() and time.monotonic() < deadline:
         time.sleep(0.05)
+    assert _monitor_rows(out) >= 8, "the run did not finish its first update in 120 s (or it ended)"
 
 
 def _check_stopped_and_resume(out: Path, n_envs: int) -> None:
     """One checkpoint holds the steps its name says, no final model; --resume continues from it."""
     [checkpoint] = checkpoints(out)
     steps = int(checkpoint.name.split("_")[1])
-    assert steps > 64 * n_envs
+    # whole rollouts of 64 steps per env: the one the signal cut short is not counted
+    assert steps >= 64 * n_envs and steps % (64 * n_envs) == 0
     assert PPO.load(checkpoint).num_timesteps == steps
     assert not (out / "model.zip").exists()
     main(["--out", str(out), "--resume", "--timesteps", str(steps + 64), "--no-progress-bar"])

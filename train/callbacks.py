@@ -32,6 +32,8 @@ class StopOnSignal(BaseCallback):
 
     Attributes:
         signal_received_: the first signal received (a :class:`signal.Signals`), else None.
+        learned_timesteps_: the model's step count when the rollout under way began: the steps
+            its weights have learned from (the rollout a signal cuts short is never learned).
     """
 
     def __init__(self, verbose: int = 1) -> None:
@@ -63,6 +65,12 @@ class StopOnSignal(BaseCallback):
         if self.signal_received_ is not None:
             raise KeyboardInterrupt(f"second {signal.Signals(signum).name}: stopped without saving")
         self.signal_received_ = signal.Signals(signum)
+
+    def _on_training_start(self) -> None:
+        self.learned_timesteps_ = self.model.num_timesteps
+
+    def _on_rollout_start(self) -> None:
+        self.learned_timesteps_ = self.model.num_timesteps
 
     def _on_step(self) -> bool:
         if self.signal_received_ is None:

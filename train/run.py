@@ -167,6 +167,8 @@ def train(
             elif remaining <= 0 and verbose:
                 print(f"{model.num_timesteps} steps already trained; --timesteps {config.timesteps} asks for no more")
             if stop.signal_received_ is not None and model.num_timesteps < config.timesteps:
+                # the steps of the rollout the signal cut short were never learned from: not counted
+                model.num_timesteps = getattr(stop, "learned_timesteps_", model.num_timesteps)
                 saved = save_model(model, checkpoint_path(out_dir, model.num_timesteps))
                 raise TrainingInterruptedError(stop.signal_received_.name, stop.exit_status, saved, model.num_timesteps)
             save_model(model, checkpoint_path(out_dir, model.num_timesteps))
