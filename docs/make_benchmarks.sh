@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every benchmark table of the README, from scratch, into results/ and then docs/.
 # Run from the repository root after `make install`: bash docs/make_benchmarks.sh
-# On this project's 2-core machine it takes about half an hour; an interrupted run resumes
+# On this project's 2-core machine it takes about an hour (the oracle and gpc:authors_code
+# take about 20 s of decisions per run); an interrupted run resumes
 # where it stopped (each finished run is kept in results/NAME/runs/).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,7 +18,7 @@ $bench --objects all "${common[@]}" --out results/all_agents_benchmark \
     --agents random,gpr,gpc,gpr:no_border_prior,gpc:no_border_prior,gpc:authors_code,grid,oracle,learned
 
 # The procedural test family (shapes no agent was tuned or trained on).
-$bench --objects "$test_family" --agents random,gpr,gpc,grid,oracle,learned "${common[@]}" \
+$bench --objects "$test_family" --agents random,gpr,gpc,grid,learned "${common[@]}" \
     --out results/test_family_benchmark
 
 # Robustness: the paper's protocol with the fingertip reported, with 1 mm contact noise, with random pose.
