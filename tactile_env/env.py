@@ -99,7 +99,8 @@ class TactileExploreEnv(gym.Env, EzPickle):
     chosen by ``reset(options=...)`` are not carried over, so reset the copy before using it.
 
     ## Version History
-    - v0: initial version.
+    - v0: initial version. Later additions keep v0's observations and rewards for the same
+      arguments: ``contact_report`` (its default is v0's contacts), the argument checks, copies.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
