@@ -57,31 +57,28 @@ def file_caching_on():
     _set_file_caching(False)
 
 
-def test_a_reused_mesh_path_is_read_afresh_because_the_file_cache_is_off(file_caching_on, monkeypatch):
-    # Only one defence here: every mesh goes to the same path, so only a disabled cache can save it.
-    monkeypatch.setattr(sim, "_MESH_FILE_NUMBERS", itertools.repeat(1))
+def _assert_boxes_read_their_heights(heights_m) -> None:
+    """Boxes of these heights [m], one after another into one simulation, each read at its centre."""
     simulation = _simulation()
-    heights_m = [0.010, 0.025, 0.040]
     measured_m = []
     for height_m in heights_m:
         simulation.set_object(*_box(height_m))
         measured_m.append(_centre_height_m(simulation))
     simulation.close()
     np.testing.assert_allclose(measured_m, heights_m, atol=1e-9)
+
+
+def test_a_reused_mesh_path_is_read_afresh_because_the_file_cache_is_off(file_caching_on, monkeypatch):
+    # Only one defence here: every mesh goes to the same path, so only a disabled cache can save it.
+    monkeypatch.setattr(sim, "_MESH_FILE_NUMBERS", itertools.repeat(1))
+    _assert_boxes_read_their_heights([0.010, 0.025, 0.040])
 
 
 def test_mesh_paths_are_never_reused_even_where_the_file_cache_is_on(file_caching_on, monkeypatch):
     # Only the other defence: the cache stays on (the client's request to turn it off is dropped),
     # and the meshes go on past a server replacement, where the numbering used to start again.
     monkeypatch.setattr(pybullet, "setPhysicsEngineParameter", lambda **kwargs: None)
-    simulation = _simulation()
-    heights_m = 0.005 + 0.001 * np.arange(MESHES_PER_SERVER + 3)
-    measured_m = []
-    for height_m in heights_m:
-        simulation.set_object(*_box(height_m))
-        measured_m.append(_centre_height_m(simulation))
-    simulation.close()
-    np.testing.assert_allclose(measured_m, heights_m, atol=1e-9)
+    _assert_boxes_read_their_heights(0.005 + 0.001 * np.arange(MESHES_PER_SERVER + 3))
 
 
 def test_more_than_two_servers_of_meshes_are_each_tapped_as_themselves():
