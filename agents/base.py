@@ -83,10 +83,24 @@ class Agent(abc.ABC):
     @classmethod
     def from_preset(cls, preset: str, workspace: Workspace | EnvLike, **params: Any) -> Agent:
         """An agent with the parameters of ``presets[preset]``, overridden by ``params``."""
-        if preset not in cls.presets:
-            allowed = ", ".join(map(repr, cls.presets)) or "none"
-            raise ValueError(f"unknown preset {preset!r} for {cls.__name__}; presets: {allowed}")
+        cls.preset_params(preset)  # an unknown preset fails here, naming the allowed ones
         return cls(workspace, **{**cls.presets[preset], **params})
+
+    @classmethod
+    def preset_params(cls, preset: str | None = None) -> dict[str, Any]:
+        """The parameters an agent built with ``preset`` (or none) would have, without building it.
+
+        The defaults of ``__init__``, overridden by ``presets[preset]``; an unknown preset raises
+        ValueError. Agents that need an env to be built (the oracle) can be described this way.
+        """
+        signature = inspect.signature(cls.__init__).parameters
+        params = {name: signature[name].default for name in cls.param_names()}
+        if preset is not None:
+            if preset not in cls.presets:
+                allowed = ", ".join(map(repr, cls.presets)) or "none"
+                raise ValueError(f"unknown preset {preset!r} for {cls.__name__}; presets: {allowed}")
+            params.update(cls.presets[preset])
+        return params
 
     def get_params(self) -> dict[str, Any]:
         return {name: getattr(self, name) for name in self.param_names()}

@@ -46,7 +46,6 @@ import agents as agents_registry
 from agents.learned import SHIPPED_POLICY
 from tactile_env.ground_truth import GROUND_TRUTH_VERSION
 from tactile_env.objects import MESH_SUFFIXES
-from tactile_env.workspace import Workspace
 
 try:
     import fcntl
@@ -147,7 +146,12 @@ def agent_description(agent_spec: str) -> str:
     name, _, argument = agent_spec.partition(":")
     if name == "learned":
         return ""
-    return repr(agents_registry.make(name, Workspace(), preset=argument or None))
+    if name not in agents_registry.AGENTS:
+        raise ValueError(f"unknown agent {name!r}; agents: {', '.join(agents_registry.AGENTS)}")
+    cls = agents_registry.AGENTS[name]
+    # Described from the class, not an instance: the oracle cannot be built without an env.
+    params = cls.preset_params(argument or None)
+    return f"{cls.__name__}({', '.join(f'{key}={value!r}' for key, value in params.items())})"
 
 
 def object_files(object_spec: str) -> list[Path]:
