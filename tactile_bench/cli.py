@@ -14,10 +14,10 @@ PAPER_OBJECTS = "all"
 
 def parse_objects(spec: str) -> list[str]:
     """Comma-separated object specs; ``all`` expands to the six paper objects."""
-    from tactile_env.objects import resolve_object_names
+    from tactile_env.objects import expand_object_specs
 
     try:
-        objects = resolve_object_names(spec)
+        objects = expand_object_specs(spec)
     except ValueError as error:
         raise SystemExit(f"--objects: {error}") from error
     if "random" in objects or "random-test" in objects:

@@ -143,15 +143,7 @@ def agent_description(agent_spec: str) -> str:
     Empty for ``learned``, whose policy files are hashed instead. An unknown agent or preset
     raises ValueError here, before any run.
     """
-    name, _, argument = agent_spec.partition(":")
-    if name == "learned":
-        return ""
-    if name not in agents_registry.AGENTS:
-        raise ValueError(f"unknown agent {name!r}; agents: {', '.join(agents_registry.AGENTS)}")
-    cls = agents_registry.AGENTS[name]
-    # Described from the class, not an instance: the oracle cannot be built without an env.
-    params = cls.preset_params(argument or None)
-    return f"{cls.__name__}({', '.join(f'{key}={value!r}' for key, value in params.items())})"
+    return agents_registry.AgentSpec.parse(agent_spec).description()
 
 
 def object_files(object_spec: str) -> list[Path]:

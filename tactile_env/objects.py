@@ -71,6 +71,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -116,7 +117,8 @@ _SPEC_FORMS = (
     f"a built-in name ({', '.join(OBJECT_NAMES)}), "
     f"a mesh file path ending in {', '.join(MESH_SUFFIXES)}, "
     "or a procedural shape: 'random', 'random-test' (drawn from rng), "
-    "'random:SEED', 'random-test:SEED' (SEED an integer >= 0)"
+    "'random:SEED', 'random-test:SEED' (SEED an integer >= 0), "
+    "'random:A-B', 'random-test:A-B' (shapes A to B) in lists"
 )
 
 Mesh = tuple[np.ndarray, np.ndarray]
@@ -197,18 +199,40 @@ class ObjectMesh:
         return trimesh.Trimesh(vertices=self.vertices_m.copy(), faces=self.faces.copy(), process=False)
 
 
-def resolve_object_names(spec: str | Sequence[str]) -> list[str]:
-    """Expand an object spec list: "all" -> the six built-ins; "arch, wave" -> ["arch", "wave"].
+#: The procedural families drawn anew at every episode (each reset draws a fresh shape).
+FAMILY_SPECS: tuple[str, ...] = ("random", "random-test")
+
+_SHAPE_RANGE = re.compile(r"(?P<family>random|random-test):(?P<first>\d+)-(?P<last>\d+)")
+
+
+def expand_object_specs(
+    spec: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], *, allow_families: bool = True
+) -> list[str]:
+    """The one grammar of object lists, used by every entry point (env, benchmark, training).
 
     A string is split at commas; a sequence is taken entry by entry (use one for paths that
-    contain commas). Entries are stripped of surrounding spaces and "all" anywhere expands to
-    :data:`OBJECT_NAMES`. Entries are not checked here; :func:`make_object` checks each.
+    contain commas). Each entry is stripped, then expanded:
+
+    * ``all``: the six built-ins, :data:`OBJECT_NAMES`;
+    * ``random:A-B`` / ``random-test:A-B`` (A <= B, integers >= 0): the fixed shapes A to B,
+      inclusive, of the train / test family, ``random:A`` ... ``random:B``;
+    * anything else is kept as one object spec, checked by :func:`make_object` when built.
+
+    Arguments:
+        spec: the list, as a comma-separated string or a sequence of entries.
+        allow_families: accept ``random`` / ``random-test`` (a new shape every episode).
+            A benchmark needs fixed objects, so that every agent meets the same ones.
 
     Raises:
-        ValueError: if the spec, or any entry, is empty.
-        TypeError: if an entry is not a string.
+        ValueError: an empty list or entry, an empty range, or a family where none is allowed.
+        TypeError: an entry that is not a string or a path.
     """
-    entries = spec.split(",") if isinstance(spec, str) else list(spec)
+    if isinstance(spec, str | os.PathLike):
+        entries: list[Any] = os.fspath(spec).split(",")
+    elif isinstance(spec, Sequence):
+        entries = list(spec)
+    else:
+        raise TypeError(f"an object list must be a string or a sequence of strings, got {spec!r}")
     names: list[str] = []
     for entry in entries:
         if not isinstance(entry, str | os.PathLike):
@@ -218,7 +242,19 @@ def resolve_object_names(spec: str | Sequence[str]) -> list[str]:
             raise ValueError(
                 f"empty object spec in {spec!r}; expected 'all' or a comma-separated list of {_SPEC_FORMS}"
             )
-        names.extend(OBJECT_NAMES if entry == "all" else [entry])
+        if entry in FAMILY_SPECS and not allow_families:
+            raise ValueError(
+                f"{entry!r} draws a new shape every episode; here the objects must be fixed: "
+                f"use {entry}:SEED or a range {entry}:A-B"
+            )
+        shape_range = _SHAPE_RANGE.fullmatch(entry)
+        if shape_range is not None:
+            first, last = int(shape_range["first"]), int(shape_range["last"])
+            if last < first:
+                raise ValueError(f"empty shape range {entry!r}: {last} < {first}")
+            names.extend(f"{shape_range['family']}:{k}" for k in range(first, last + 1))
+        else:
+            names.extend(OBJECT_NAMES if entry == "all" else [entry])
     if not names:
         raise ValueError(f"empty object spec {spec!r}; expected 'all' or a comma-separated list of {_SPEC_FORMS}")
     return names

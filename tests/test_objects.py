@@ -15,8 +15,8 @@ from tactile_env.objects import (
     MESH_SUFFIXES,
     OBJECT_NAMES,
     ObjectMesh,
+    expand_object_specs,
     make_object,
-    resolve_object_names,
 )
 from tactile_env.workspace import Workspace
 
@@ -152,14 +152,31 @@ def test_builtin_that_does_not_fit_the_workspace_is_refused() -> None:
 # ---------------------------------------------------------------------------------------- names
 
 
-def test_resolve_object_names() -> None:
-    assert resolve_object_names("all") == list(OBJECT_NAMES)
-    assert resolve_object_names("arch, wave") == ["arch", "wave"]
-    assert resolve_object_names([" block ", "random:3"]) == ["block", "random:3"]
-    assert resolve_object_names(["all"]) == list(OBJECT_NAMES)
+def test_expand_object_specs() -> None:
+    assert expand_object_specs("all") == list(OBJECT_NAMES)
+    assert expand_object_specs("arch, wave") == ["arch", "wave"]
+    assert expand_object_specs([" block ", "random:3"]) == ["block", "random:3"]
+    assert expand_object_specs(["all"]) == list(OBJECT_NAMES)
     for empty in ("", " ", "arch,,wave", []):
         with pytest.raises(ValueError, match="empty object spec"):
-            resolve_object_names(empty)
+            expand_object_specs(empty)
+
+
+def test_object_spec_ranges_expand_to_fixed_shapes() -> None:
+    assert expand_object_specs("random:2-4, random-test:0-1") == [
+        "random:2", "random:3", "random:4", "random-test:0", "random-test:1"
+    ]  # fmt: skip
+    with pytest.raises(ValueError, match="empty shape range"):
+        expand_object_specs("random:5-4")
+
+
+def test_object_spec_families_refused_where_objects_must_be_fixed() -> None:
+    assert expand_object_specs("random, arch") == ["random", "arch"]
+    for family in ("random", "random-test"):
+        with pytest.raises(ValueError, match=f"use {family}:SEED"):
+            expand_object_specs(f"arch,{family}", allow_families=False)
+    with pytest.raises(TypeError, match="sequence of strings"):
+        expand_object_specs(3)
 
 
 def test_unknown_object_message_lists_the_allowed_forms() -> None:

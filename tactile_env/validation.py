@@ -1,0 +1,86 @@
+"""Argument checks shared by every part of the project, so that one kind of mistake always
+gets one kind of message: what was wrong, and what is allowed.
+
+Each check returns the value it accepted (an ``int`` or ``float`` of the builtin type, so that a
+numpy scalar does not leak into reprs, hashes or saved configs) and raises ``ValueError`` or
+``TypeError`` otherwise. ``name`` says which argument, as the caller would write it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import numbers
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+
+def check_integer(name: str, value: Any, minimum: int | None = None, maximum: int | None = None) -> int:
+    """``value`` as an int, if it is an integer (not a bool) in [minimum, maximum]; else ValueError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be {_integer_range(minimum, maximum)}, got {value!r}")
+    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+        raise ValueError(f"{name} must be {_integer_range(minimum, maximum)}, got {value!r}")
+    return int(value)
+
+
+def check_number(
+    name: str,
+    value: Any,
+    minimum: float | None = None,
+    *,
+    strictly_positive: bool = False,
+    unit: str = "",
+) -> float:
+    """``value`` as a float, if it is a finite real number (not a bool) >= ``minimum`` (or > 0
+    with ``strictly_positive``); else ValueError. ``unit`` (e.g. "m") is named in the message."""
+    bound = "> 0" if strictly_positive else (f">= {minimum}" if minimum is not None else "")
+    wanted = " ".join(part for part in ("a finite number", bound, f"[{unit}]" if unit else "") if part)
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise ValueError(f"{name} must be {wanted}, got {value!r}")
+    if (strictly_positive and value <= 0) or (minimum is not None and value < minimum):
+        raise ValueError(f"{name} must be {wanted}, got {value!r}")
+    return float(value)
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """``value`` if it is a bool (numpy's included); else TypeError, since 0/1 or "False" are mistakes."""
+    if not isinstance(value, bool | np.bool_):
+        raise TypeError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_choice(name: str, value: Any, allowed: Any) -> Any:
+    """``value`` if it is one of ``allowed``; else ValueError listing them."""
+    allowed = tuple(allowed)
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+    return value
+
+
+def integer_argument(minimum: int | None = None, maximum: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type`` for integers in [minimum, maximum]; a bad value is a usage error."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {_integer_range(minimum, maximum)}, got {text!r}") from None
+        if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError(f"must be {_integer_range(minimum, maximum)}, got {text!r}")
+        return value
+
+    parse.__name__ = "integer"  # argparse names the type in its messages
+    return parse
+
+
+def _integer_range(minimum: int | None, maximum: int | None) -> str:
+    if minimum is not None and maximum is not None:
+        return f"an integer in [{minimum}, {maximum}]"
+    if minimum is not None:
+        return "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+    if maximum is not None:
+        return f"an integer <= {maximum}"
+    return "an integer"
