@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-import numbers
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -11,15 +9,16 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from tactile_env.finger import CONTACT_REPORTS, TAXEL_MAX, Finger, FingerConfig, TapResult
-from tactile_env.ground_truth import GroundTruth, ground_truth
-from tactile_env.objects import ObjectMesh, make_object
+from tactile_env.finger import TAXEL_MAX, Finger, FingerConfig, TapResult
+from tactile_env.ground_truth import GroundTruth, check_scan_arguments, ground_truth
+from tactile_env.object_source import ObjectSource
+from tactile_env.objects import ObjectMesh
 from tactile_env.observation import encode_contacts, observation_space
 from tactile_env.reconstruction import IncrementalNaturalNeighbour, padding_points, rmse_mm
 from tactile_env.sim import Simulation, display_problem
+from tactile_env.validation import check_choice, check_integer, check_number
 from tactile_env.workspace import Workspace
 
-RANDOM_SPECS = ("random", "random-test")
 MAX_CONTACTS_LIMIT = 10_000  # the observation and the buffers grow with it (10**9 asked for 22 GB)
 IMAGE_SIZE_PX_RANGE = (16, 4096)  # smallest and largest side of the rgb_array image [px]
 
@@ -124,40 +123,28 @@ class TactileExploreEnv(gym.Env, EzPickle):
         image_size_px: int = 480,
     ) -> None:
         # Every check comes before anything is allocated or built (the observation space, pybullet).
-        _check_object_spec(object)
-        _check_integer("max_contacts", max_contacts, 1, MAX_CONTACTS_LIMIT)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        if workspace is not None and not isinstance(workspace, Workspace):
-            raise TypeError(f"workspace must be a tactile_env.Workspace or None, got {type(workspace).__name__}")
-        if finger is not None and not isinstance(finger, FingerConfig):
-            raise TypeError(f"finger must be a tactile_env.finger.FingerConfig or None, got {type(finger).__name__}")
-        if not isinstance(contact_report, str) or contact_report not in CONTACT_REPORTS:
-            raise ValueError(f"contact_report must be one of {list(CONTACT_REPORTS)}, got {contact_report!r}")
-        for name, value in (
-            ("contact_noise_m", contact_noise_m),
-            ("taxel_noise", taxel_noise),
-            ("pose_offset_m", pose_offset_m),
-        ):
-            if not _is_number(value) or not math.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        for name, value in (("random_pose", random_pose), ("fit_mesh", fit_mesh)):
-            if not isinstance(value, (bool, np.bool_)):
-                raise TypeError(f"{name} must be True or False, got {value!r}")
-        if mesh_scale is not None:
-            if not _is_number(mesh_scale):
-                raise TypeError(f"mesh_scale must be None or a number, got {type(mesh_scale).__name__}")
-            if not math.isfinite(mesh_scale) or mesh_scale <= 0:
-                raise ValueError(f"mesh_scale must be None or a finite number > 0, got {mesh_scale!r}")
-        if not _is_number(ground_truth_spacing_m) or not 0.0005 <= ground_truth_spacing_m <= 0.02:
-            raise ValueError(f"ground_truth_spacing_m must lie in [0.0005, 0.02] m, got {ground_truth_spacing_m!r}")
-        _check_integer("image_size_px", image_size_px, *IMAGE_SIZE_PX_RANGE)
+        check_integer("max_contacts", max_contacts, 1, MAX_CONTACTS_LIMIT)
+        check_choice("render_mode", render_mode, [None, *self.metadata["render_modes"]])
+        workspace, finger = check_scan_arguments(workspace, finger, contact_report, ground_truth_spacing_m)
+        check_number("contact_noise_m", contact_noise_m, 0.0, unit="m")
+        check_number("taxel_noise", taxel_noise, 0.0, unit="taxel units")
+        check_integer("image_size_px", image_size_px, *IMAGE_SIZE_PX_RANGE)
         if render_mode == "human" and (problem := display_problem()) is not None:
             # pybullet's GUI would call exit() in C++: the process would end, not raise.
             raise RuntimeError(
                 f'render_mode="human" opens the pybullet GUI, which needs a display: {problem}. '
                 'Use render_mode="rgb_array" for images without a display.'
             )
+        # The object's own checks come last, then a fixed object is loaded (and its errors raised)
+        # now, not at the first reset.
+        self._objects = ObjectSource(
+            object,
+            workspace,
+            fit_mesh=fit_mesh,
+            mesh_scale=mesh_scale,
+            random_pose=random_pose,
+            pose_offset_m=pose_offset_m,
+        )
         # deepcopy and pickle rebuild the env from these arguments, with a physics server of its own.
         EzPickle.__init__(
             self,
@@ -176,9 +163,9 @@ class TactileExploreEnv(gym.Env, EzPickle):
             ground_truth_spacing_m=ground_truth_spacing_m,
             image_size_px=image_size_px,
         )
-        self.workspace = workspace if workspace is not None else Workspace()
-        self.finger_config = finger if finger is not None else FingerConfig()
-        self.object_spec = object
+        self.workspace = workspace
+        self.finger_config = finger
+        self.object_spec = self._objects.spec
         self.max_contacts = int(max_contacts)
         self.render_mode = render_mode
         self.contact_report = contact_report
@@ -193,16 +180,8 @@ class TactileExploreEnv(gym.Env, EzPickle):
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = observation_space(self.workspace, self.max_contacts)
-
-        # A fixed object is loaded (and its errors raised) now, not at the first reset.
-        self._set_object_spec(self.object_spec)
-
-        margin_m = 0.05  # the table reaches well past the workspace, under every pose of the finger
-        self._simulation = Simulation(
-            gui=render_mode == "human",
-            visuals=render_mode is not None,
-            table_half_extents_m=(0.5 * self.workspace.size_x_m + margin_m, 0.5 * self.workspace.size_y_m + margin_m),
-            table_centre_xy_m=(0.5 * self.workspace.size_x_m, 0.5 * self.workspace.size_y_m),
+        self._simulation = Simulation.for_workspace(
+            self.workspace, gui=render_mode == "human", visuals=render_mode is not None
         )
         self._finger = Finger(self._simulation, self.workspace, self.finger_config)
         padding = padding_points(self.workspace.low_xy_m, self.workspace.high_xy_m)
@@ -233,8 +212,9 @@ class TactileExploreEnv(gym.Env, EzPickle):
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: ['object']")
         if "object" in options:
-            self._set_object_spec(options["object"])
-        mesh = self._episode_mesh()
+            self._objects = self._object_source(options["object"])
+            self.object_spec = self._objects.spec
+        mesh = self._objects.draw(self.np_random)
         if mesh.cache_key() != self._scene_key:
             self._simulation.set_object(mesh.vertices_m, mesh.faces)
             self._finger.prepare_scene(mesh.cache_key())
@@ -349,33 +329,16 @@ class TactileExploreEnv(gym.Env, EzPickle):
 
     # -- internals ---------------------------------------------------------------------------
 
-    def _set_object_spec(self, spec: str) -> None:
-        spec = _check_object_spec(spec)
-        is_family = spec in RANDOM_SPECS
-        if is_family and (self.mesh_scale is not None or not self.fit_mesh):
-            raise ValueError("fit_mesh and mesh_scale apply to mesh files only, not to procedural objects")
-        self._base_mesh = (
-            None if is_family else make_object(spec, self.workspace, fit=self.fit_mesh, scale=self.mesh_scale)
+    def _object_source(self, spec: str) -> ObjectSource:
+        """Where the episodes' objects come from, for ``spec`` and this env's loading and pose settings."""
+        return ObjectSource(
+            spec,
+            self.workspace,
+            fit_mesh=self.fit_mesh,
+            mesh_scale=self.mesh_scale,
+            random_pose=self.random_pose,
+            pose_offset_m=self.pose_offset_m,
         )
-        self.object_spec = spec
-
-    def _episode_mesh(self) -> ObjectMesh:
-        if self._base_mesh is None:
-            mesh = make_object(self.object_spec, self.workspace, self.np_random)
-        else:
-            mesh = self._base_mesh
-        if self.random_pose:
-            # Redraw poses whose turned footprint leaves the workspace: the reconstruction's
-            # prior (table height at the border) needs the object inside it.
-            for _ in range(100):
-                yaw_rad = float(self.np_random.uniform(-np.pi, np.pi))
-                offset_m = self.np_random.uniform(-self.pose_offset_m, self.pose_offset_m, size=2)
-                candidate = _posed(mesh, yaw_rad, offset_m, self.workspace)
-                footprint = candidate.vertices_m[:, :2]
-                if np.all(footprint >= self.workspace.low_xy_m) and np.all(footprint <= self.workspace.high_xy_m):
-                    return candidate
-            raise ValueError(f"object {mesh.name!r} does not fit in the workspace when turned; use random_pose=False")
-        return mesh
 
     def _observe(self, result: TapResult) -> tuple[np.ndarray, np.ndarray]:
         """The sensed contact (as ``contact_report`` says) and taxels, plus the configured noise."""
@@ -402,41 +365,3 @@ class TactileExploreEnv(gym.Env, EzPickle):
         maps[1] = np.where(self._sampled, 255, 0).reshape(n, n).astype(np.uint8)
         budget = np.array([1.0 - len(self._contacts_m) / self.max_contacts], dtype=np.float32)
         return {"contacts": contacts, "contact_mask": mask, "maps": maps, "budget_left": budget}
-
-
-def _check_object_spec(spec: Any) -> str:
-    """``spec`` stripped; a TypeError when it is no string, a ValueError when it is blank."""
-    allowed = "a built-in name, a mesh path or a random spec"
-    if not isinstance(spec, str):
-        raise TypeError(f"object must be a string ({allowed}), got {type(spec).__name__}")
-    if not spec.strip():
-        raise ValueError(f"object must be a non-empty string ({allowed}), got {spec!r}")
-    return spec.strip()
-
-
-def _is_number(value: Any) -> bool:
-    """A real number (Python's or numpy's), but not a bool."""
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-
-
-def _check_integer(name: str, value: Any, low: int, high: int) -> None:
-    """A ValueError unless ``value`` is an integer (not a bool) in [low, high]."""
-    if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or not low <= value <= high:
-        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
-
-
-def _posed(mesh: ObjectMesh, yaw_rad: float, offset_xy_m: np.ndarray, workspace: Workspace) -> ObjectMesh:
-    """The mesh turned by ``yaw_rad`` about the vertical through its footprint centre, then shifted.
-
-    The shift is reduced where needed so that the object stays inside the workspace.
-    """
-    centre = 0.5 * (mesh.vertices_m[:, :2].min(axis=0) + mesh.vertices_m[:, :2].max(axis=0))
-    cos, sin = math.cos(yaw_rad), math.sin(yaw_rad)
-    rotation = np.array([[cos, -sin], [sin, cos]])
-    xy = (mesh.vertices_m[:, :2] - centre) @ rotation.T + centre
-    low, high = xy.min(axis=0), xy.max(axis=0)
-    shift = np.clip(offset_xy_m, workspace.low_xy_m - low, workspace.high_xy_m - high)
-    vertices = np.column_stack([xy + shift, mesh.vertices_m[:, 2]])
-    return ObjectMesh(
-        name=f"{mesh.name}@yaw={yaw_rad:.4f},dx={shift[0]:.4f},dy={shift[1]:.4f}", vertices_m=vertices, faces=mesh.faces
-    )

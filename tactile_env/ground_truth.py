@@ -44,16 +44,21 @@ import json
 import threading
 import warnings
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
+from gymnasium.utils import seeding
 
 from tactile_env import disk_cache
 from tactile_env.disk_cache import default_cache_dir
-from tactile_env.finger import CONTACT_REPORTS, Finger
+from tactile_env.finger import CONTACT_REPORTS, Finger, FingerConfig
+from tactile_env.object_source import ObjectSource
 from tactile_env.reconstruction import natural_neighbour, padding_points
+from tactile_env.sim import Simulation
+from tactile_env.validation import check_choice, check_integer, check_number
 from tactile_env.workspace import Workspace, scan_grid_xy_m
 
 GROUND_TRUTH_VERSION = 3  # bump when the tapping or the interpolation changes what is stored, or it was wrong
@@ -61,6 +66,19 @@ _FILE_GLOB = "ground_truth_*.npz"
 _MEMORY_CACHE: OrderedDict[str, GroundTruth] = OrderedDict()  # least recently used first
 _MEMORY_CACHE_LIMIT = 64
 _MEMORY_CACHE_LOCK = threading.Lock()
+#: The smallest and largest spacing of the benchmark scan's grid [m].
+SPACING_RANGE_M = (0.0005, 0.02)
+#: The env arguments that change an object's benchmark surface, as :func:`scan_object_spec` takes them.
+SCAN_KWARGS: tuple[str, ...] = (
+    "workspace",
+    "finger",
+    "contact_report",
+    "fit_mesh",
+    "mesh_scale",
+    "random_pose",
+    "pose_offset_m",
+    "ground_truth_spacing_m",
+)
 
 
 @dataclass(frozen=True)
@@ -85,16 +103,26 @@ class GroundTruth:
             array.flags.writeable = False
 
 
-def cache_key(object_key: str, finger: Finger, spacing_m: float, contact_report: str = "surface") -> str:
-    """A hash of everything the benchmark surface depends on."""
+def cache_key(
+    object_key: str, finger: FingerConfig, workspace: Workspace, spacing_m: float, contact_report: str = "surface"
+) -> str:
+    """A hash of everything the benchmark surface depends on.
+
+    Args:
+        object_key: identifies the object's geometry and pose (``ObjectMesh.cache_key()``).
+        finger: the fingertip that scans.
+        workspace: the workspace scanned.
+        spacing_m: scan grid spacing [m].
+        contact_report: how the scan's contacts are reported (:data:`tactile_env.finger.CONTACT_REPORTS`).
+    """
     description = {
         "version": GROUND_TRUTH_VERSION,
         "object": object_key,
         "contact_report": contact_report,
-        "finger": dataclasses.asdict(finger.config),
+        "finger": dataclasses.asdict(finger),
         # The geometry actually simulated, so a change of how it is built also invalidates the cache.
-        "finger_geometry": hashlib.sha1(np.round(finger.hull_vertices_m, 9).tobytes()).hexdigest(),
-        "workspace": dataclasses.asdict(finger.workspace),
+        "finger_geometry": hashlib.sha1(np.round(finger.hull_vertices_m(), 9).tobytes()).hexdigest(),
+        "workspace": dataclasses.asdict(workspace),
         "spacing_m": spacing_m,
     }
     return hashlib.sha1(json.dumps(description, sort_keys=True).encode()).hexdigest()
@@ -126,18 +154,129 @@ def ground_truth(
             non-negative integer (checked before any scan, so a bad setting costs nothing).
     """
     limit_bytes = disk_cache.max_bytes(cache_max_bytes)
-    if contact_report not in CONTACT_REPORTS:
-        raise ValueError(f"contact_report must be one of {list(CONTACT_REPORTS)}, got {contact_report!r}")
-    key = cache_key(object_key, finger, spacing_m, contact_report)
+    check_choice("contact_report", contact_report, CONTACT_REPORTS)
+    key = cache_key(object_key, finger.config, finger.workspace, spacing_m, contact_report)
+    return _cached_scan(
+        key,
+        finger.workspace,
+        spacing_m,
+        lambda: compute_ground_truth(finger, spacing_m, contact_report),
+        cache_dir or default_cache_dir(),
+        limit_bytes,
+    )
+
+
+def scan_object_spec(
+    object_spec: str,
+    *,
+    seed: int | None = None,
+    workspace: Workspace | None = None,
+    finger: FingerConfig | None = None,
+    contact_report: str = "surface",
+    fit_mesh: bool = True,
+    mesh_scale: float | None = None,
+    random_pose: bool = False,
+    pose_offset_m: float = 0.01,
+    ground_truth_spacing_m: float = 0.0025,
+) -> GroundTruth:
+    """The benchmark surface of an object spec, as ``TactileExploreEnv(object_spec, **scan_kwargs)`` scans it.
+
+    The object is drawn as the env's first episode after ``reset(seed=seed)`` draws it (a family's
+    shape and the random pose come from a generator seeded with ``seed``), so the result is that
+    env's ``truth``. From the cache when it is there; otherwise a headless :class:`Simulation`
+    and a :class:`Finger` are built for the scan alone, and closed after it.
+
+    Args:
+        object_spec: the env's ``object`` (a built-in, a mesh file, ``random:K``, or a family).
+        seed: the seed of the env's ``reset``; it matters only for a family or ``random_pose``
+            (None: fresh entropy, as ``reset()`` without a seed).
+        workspace: the env's ``workspace`` (None: the paper's).
+        finger: the env's ``finger`` (None: the default :class:`FingerConfig`).
+        contact_report: the env's ``contact_report``, a key of :data:`tactile_env.finger.CONTACT_REPORTS`.
+        fit_mesh: the env's ``fit_mesh`` (mesh files only).
+        mesh_scale: the env's ``mesh_scale`` (mesh files only).
+        random_pose: the env's ``random_pose``.
+        pose_offset_m: the env's ``pose_offset_m`` [m].
+        ground_truth_spacing_m: the env's ``ground_truth_spacing_m``, the scan's spacing [m].
+
+    The env's other arguments (``max_contacts``, the noises, the rendering) do not change its
+    benchmark surface; :data:`SCAN_KWARGS` names the ones that do, to pick them out of env kwargs.
+
+    Raises:
+        TypeError, ValueError: an argument the env would refuse too, with the env's message.
+        FileNotFoundError: a mesh file that does not exist.
+    """
+    limit_bytes = disk_cache.max_bytes()
+    workspace, finger = check_scan_arguments(workspace, finger, contact_report, ground_truth_spacing_m)
+    if seed is not None:
+        check_integer("seed", seed, 0)
+    source = ObjectSource(
+        object_spec,
+        workspace,
+        fit_mesh=fit_mesh,
+        mesh_scale=mesh_scale,
+        random_pose=random_pose,
+        pose_offset_m=pose_offset_m,
+    )
+    mesh = source.draw(seeding.np_random(seed)[0])
+    spacing_m = float(ground_truth_spacing_m)
+
+    def scan() -> GroundTruth:
+        simulation = Simulation.for_workspace(workspace)
+        try:
+            simulation.set_object(mesh.vertices_m, mesh.faces)
+            scanner = Finger(simulation, workspace, finger)
+            scanner.prepare_scene(mesh.cache_key())
+            return compute_ground_truth(scanner, spacing_m, contact_report)
+        finally:
+            simulation.close()
+
+    key = cache_key(mesh.cache_key(), finger, workspace, spacing_m, contact_report)
+    return _cached_scan(key, workspace, spacing_m, scan, default_cache_dir(), limit_bytes)
+
+
+def check_scan_arguments(
+    workspace: Any, finger: Any, contact_report: Any, spacing_m: Any
+) -> tuple[Workspace, FingerConfig]:
+    """The checks of the scan's arguments (the env's too); returns the workspace and finger, defaults filled in.
+
+    Raises:
+        TypeError: ``workspace`` or ``finger`` is neither None nor of its type.
+        ValueError: ``contact_report`` is not one of :data:`tactile_env.finger.CONTACT_REPORTS`, or
+            ``spacing_m`` lies outside :data:`SPACING_RANGE_M`.
+    """
+    if workspace is not None and not isinstance(workspace, Workspace):
+        raise TypeError(f"workspace must be a tactile_env.Workspace or None, got {type(workspace).__name__}")
+    if finger is not None and not isinstance(finger, FingerConfig):
+        raise TypeError(f"finger must be a tactile_env.finger.FingerConfig or None, got {type(finger).__name__}")
+    check_choice("contact_report", contact_report, CONTACT_REPORTS)
+    low_m, high_m = SPACING_RANGE_M
+    if check_number("ground_truth_spacing_m", spacing_m, low_m, unit="m") > high_m:
+        raise ValueError(f"ground_truth_spacing_m must lie in [{low_m}, {high_m}] m, got {spacing_m!r}")
+    return (
+        Workspace() if workspace is None else workspace,
+        FingerConfig() if finger is None else finger,
+    )
+
+
+def _cached_scan(
+    key: str,
+    workspace: Workspace,
+    spacing_m: float,
+    scan: Callable[[], GroundTruth],
+    cache_dir: Path,
+    limit_bytes: int,
+) -> GroundTruth:
+    """The scan stored under ``key``, in memory or in ``cache_dir``; else ``scan()``, stored in both."""
     with _MEMORY_CACHE_LOCK:
         truth = _MEMORY_CACHE.get(key)
         if truth is not None:
             _MEMORY_CACHE.move_to_end(key)
             return truth
-    path = (cache_dir or default_cache_dir()) / f"ground_truth_{key}.npz"
-    truth = _load(path, finger.workspace, spacing_m)
+    path = cache_dir / f"ground_truth_{key}.npz"
+    truth = _load(path, workspace, spacing_m)
     if truth is None:
-        truth = compute_ground_truth(finger, spacing_m, contact_report)
+        truth = scan()
         _store(path, truth, limit_bytes)
     with _MEMORY_CACHE_LOCK:
         _MEMORY_CACHE[key] = truth

@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tactile_env.workspace import Workspace
+
 _LIBC = ctypes.CDLL(None)
 
 
@@ -64,6 +66,7 @@ MESHES_PER_SERVER = 32  # object meshes one physics server loads before it is re
 OBJECT_NAME = "object"
 SWEEP_MIN_AGE_S = 60.0  # a dead process's mesh folder is swept only once it is this old [s]
 MESH_DIR_PREFIX = "tactile_env_meshes_pid"  # then "<pid>_<random>": the pid tells whether its owner runs
+TABLE_MARGIN_M = 0.05  # the table reaches this far past the workspace, under every pose of the finger [m]
 
 _MESH_FILE_NUMBERS = itertools.count(1)  # never reset: pybullet must never see a mesh path twice
 _MESH_DIR_LOCK = threading.Lock()  # guards the two globals below and the folder's creation and removal
@@ -119,6 +122,19 @@ class Simulation:
         self._meshes_loaded = 0
         _prepare_mesh_dirs_once()
         self._connect()
+
+    @classmethod
+    def for_workspace(cls, workspace: Workspace, *, gui: bool = False, visuals: bool = False) -> Simulation:
+        """The scene of a workspace: a table centred under it, reaching ``TABLE_MARGIN_M`` past each side.
+
+        Args:
+            workspace: the workspace the finger explores.
+            gui: open the pybullet GUI instead of a headless DIRECT client.
+            visuals: give the object visual shapes (needed to render).
+        """
+        half_extents_m = (0.5 * workspace.size_x_m + TABLE_MARGIN_M, 0.5 * workspace.size_y_m + TABLE_MARGIN_M)
+        centre_xy_m = (0.5 * workspace.size_x_m, 0.5 * workspace.size_y_m)
+        return cls(gui=gui, visuals=visuals, table_half_extents_m=half_extents_m, table_centre_xy_m=centre_xy_m)
 
     def _connect(self) -> None:
         """A fresh physics server with the table (and the finger, if there was one)."""

@@ -17,6 +17,7 @@ import trimesh
 
 import tactile_env
 from tactile_env import env as env_module
+from tactile_env import object_source
 from tactile_env.env import MAX_CONTACTS_LIMIT, TactileExploreEnv
 from tactile_env.finger import FingerConfig
 from tactile_env.objects import OBJECT_NAMES
@@ -255,8 +256,8 @@ BAD_ARGUMENTS = [
     ({"fit_mesh": "no"}, TypeError, "fit_mesh must be True or False"),
     ({"fit_mesh": 0}, TypeError, "fit_mesh"),
     ({"random_pose": 1}, TypeError, "random_pose must be True or False"),
-    ({"mesh_scale": "0.001"}, TypeError, "mesh_scale must be None or a number"),
-    ({"mesh_scale": 0.0}, ValueError, "mesh_scale must be None or a finite number > 0"),
+    ({"mesh_scale": "0.001"}, ValueError, "mesh_scale must be a finite number > 0"),
+    ({"mesh_scale": 0.0}, ValueError, "mesh_scale must be a finite number > 0"),
     ({"mesh_scale": -1}, ValueError, "mesh_scale"),
     ({"mesh_scale": float("nan")}, ValueError, "mesh_scale"),
     ({"mesh_scale": float("inf")}, ValueError, "mesh_scale"),
@@ -273,8 +274,9 @@ def test_each_bad_argument_is_refused_before_anything_is_built(monkeypatch, kwar
     def built(*args, **kwargs):
         raise AssertionError("something was built before the arguments were checked")
 
-    for name in ("Simulation", "observation_space", "make_object"):
+    for name in ("Simulation", "observation_space"):
         monkeypatch.setattr(env_module, name, built)
+    monkeypatch.setattr(object_source, "make_object", built)
     with pytest.raises(error, match=match):
         TactileExploreEnv(**kwargs)
 

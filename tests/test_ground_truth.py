@@ -11,6 +11,7 @@ import pytest
 
 from tactile_env import disk_cache
 from tactile_env import ground_truth as gt
+from tactile_env.env import TactileExploreEnv
 from tactile_env.finger import Finger, FingerConfig
 from tactile_env.objects import make_object
 from tactile_env.sim import Simulation
@@ -64,6 +65,10 @@ def _assert_same(truth, expected):
     assert truth.spacing_m == expected.spacing_m
 
 
+def _key(object_key, finger, spacing_m, contact_report="surface"):
+    return gt.cache_key(object_key, finger.config, finger.workspace, spacing_m, contact_report)
+
+
 def _load_recording_warnings(finger, object_key, spacing_m, cache_dir):
     gt._MEMORY_CACHE.clear()
     with warnings.catch_warnings(record=True) as caught:
@@ -82,14 +87,14 @@ def _load_without_warnings(finger, object_key, spacing_m, cache_dir):
 def test_cache_key_follows_the_finger_the_spacing_and_the_version(monkeypatch):
     finger, mesh, simulation = _finger()
     other, _, other_simulation = _finger(FingerConfig(force_threshold_n=0.2))
-    key = gt.cache_key(mesh.cache_key(), finger, 0.0025)
-    assert key == gt.cache_key(mesh.cache_key(), finger, 0.0025)
-    assert key != gt.cache_key(mesh.cache_key(), other, 0.0025)
-    assert key != gt.cache_key(mesh.cache_key(), finger, 0.005)
-    assert key != gt.cache_key("another object", finger, 0.0025)
+    key = _key(mesh.cache_key(), finger, 0.0025)
+    assert key == _key(mesh.cache_key(), finger, 0.0025)
+    assert key != _key(mesh.cache_key(), other, 0.0025)
+    assert key != _key(mesh.cache_key(), finger, 0.005)
+    assert key != _key("another object", finger, 0.0025)
     # A version bump must hide every file stored before it (version 3 retired the mesh-clash scans).
     monkeypatch.setattr(gt, "GROUND_TRUTH_VERSION", gt.GROUND_TRUTH_VERSION - 1)
-    assert key != gt.cache_key(mesh.cache_key(), finger, 0.0025)
+    assert key != _key(mesh.cache_key(), finger, 0.0025)
     simulation.close()
     other_simulation.close()
 
@@ -241,7 +246,7 @@ def test_the_disk_cache_keeps_the_recently_read_scans_within_its_bound(tmp_path,
     monkeypatch.setattr(gt, "compute_ground_truth", _fake_scan)
 
     def path_of(name):
-        return tmp_path / f"ground_truth_{gt.cache_key(name, finger, FAKE_SPACING_M)}.npz"
+        return tmp_path / f"ground_truth_{_key(name, finger, FAKE_SPACING_M)}.npz"
 
     for i, name in enumerate(("a", "b", "c")):
         gt.ground_truth(finger, name, spacing_m=FAKE_SPACING_M, cache_dir=tmp_path)
@@ -319,7 +324,7 @@ def test_the_memory_cache_drops_the_least_recently_used_scan(tmp_path, monkeypat
     monkeypatch.setattr(gt, "_MEMORY_CACHE_LIMIT", 3)
     for name in ("a", "b", "c", "a", "d"):
         gt.ground_truth(finger, name, spacing_m=FAKE_SPACING_M, cache_dir=tmp_path)
-    assert list(gt._MEMORY_CACHE) == [gt.cache_key(name, finger, FAKE_SPACING_M) for name in ("c", "a", "d")]
+    assert list(gt._MEMORY_CACHE) == [_key(name, finger, FAKE_SPACING_M) for name in ("c", "a", "d")]
 
 
 def test_default_cache_dir_follows_the_environment(monkeypatch, tmp_path):
@@ -337,7 +342,57 @@ def test_the_scan_is_reported_the_way_the_episode_is(scene):
     nodes = scan_grid_xy_m(finger.workspace, REAL_SPACING_M)
     np.testing.assert_allclose(fingertip.grid_contacts_m[:, :2], nodes, atol=1e-12)
     assert not np.allclose(surface.grid_contacts_m[:, :2], nodes, atol=1e-4)  # beside walls the two differ
-    keys = {gt.cache_key("k", finger, REAL_SPACING_M, report) for report in ("surface", "fingertip")}
+    keys = {_key("k", finger, REAL_SPACING_M, report) for report in ("surface", "fingertip")}
     assert len(keys) == 2
     with pytest.raises(ValueError, match="contact_report must be one of"):
         gt.ground_truth(finger, "k", REAL_SPACING_M, contact_report="kinematics")
+
+
+SCAN_CASES = [
+    ("block", {}),
+    ("random", {"random_pose": True, "pose_offset_m": 0.005, "contact_report": "fingertip"}),
+]
+
+
+@pytest.mark.parametrize(("object_spec", "kwargs"), SCAN_CASES)
+def test_scan_object_spec_is_the_truth_of_the_env_reset_with_that_seed(tmp_path, monkeypatch, object_spec, kwargs):
+    kwargs = {**kwargs, "ground_truth_spacing_m": FAKE_SPACING_M}
+    env = TactileExploreEnv(object=object_spec, max_contacts=1, contact_noise_m=0.001, **kwargs)
+    env.reset(seed=3)
+    expected = env.truth
+    env.close()
+    # A fresh cache: the function scans by itself, in a simulation of its own.
+    monkeypatch.setenv("TACTILE_ENV_CACHE_DIR", str(tmp_path))
+    gt._MEMORY_CACHE.clear()
+    _assert_same(gt.scan_object_spec(object_spec, seed=3, **kwargs), expected)
+    assert len(list(tmp_path.glob("ground_truth_*.npz"))) == 1
+    assert set(kwargs) <= set(gt.SCAN_KWARGS)
+
+
+def _no_simulation(*args, **kwargs):
+    raise AssertionError("a simulation was built")
+
+
+def test_scan_object_spec_builds_no_simulation_when_the_scan_is_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("TACTILE_ENV_CACHE_DIR", str(tmp_path))
+    scanned = gt.scan_object_spec("arch", ground_truth_spacing_m=FAKE_SPACING_M)
+    monkeypatch.setattr(gt.Simulation, "for_workspace", _no_simulation)
+    _assert_same(gt.scan_object_spec("arch", ground_truth_spacing_m=FAKE_SPACING_M), scanned)  # from memory
+    gt._MEMORY_CACHE.clear()
+    _assert_same(gt.scan_object_spec("arch", ground_truth_spacing_m=FAKE_SPACING_M), scanned)  # from disk
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"contact_report": "kinematics"}, ValueError, "contact_report must be one of"),
+        ({"ground_truth_spacing_m": 0.5}, ValueError, r"ground_truth_spacing_m must lie in \[0.0005, 0.02\] m"),
+        ({"workspace": (0.13, 0.1, 0.06)}, TypeError, "workspace must be a tactile_env.Workspace"),
+        ({"fit_mesh": False}, ValueError, "mesh files only"),
+        ({"seed": -1}, ValueError, "seed"),
+    ],
+)
+def test_scan_object_spec_refuses_what_the_env_refuses(monkeypatch, kwargs, error, match):
+    monkeypatch.setattr(gt.Simulation, "for_workspace", _no_simulation)
+    with pytest.raises(error, match=match):
+        gt.scan_object_spec("random", **kwargs)
