@@ -15,7 +15,17 @@ def parse_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
 
     A value is a Python literal (number, bool, None, string in quotes, tuple, list, dict) read by
     ``ast.literal_eval``, which runs no code; a bare word that is not a literal is taken as a
-    string (``contact_report=fingertip``). Raises ValueError naming the bad item.
+    string (``contact_report=fingertip``).
+
+    Args:
+        items: the ``KEY=VALUE`` items of the command line.
+
+    Returns:
+        The env arguments by name.
+
+    Raises:
+        ValueError: an item is not ``KEY=VALUE``, names a :data:`RESERVED` argument or one
+            already given, or its value is neither a literal nor a bare word; the message names it.
     """
     kwargs: dict[str, Any] = {}
     for item in items:

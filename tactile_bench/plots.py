@@ -6,26 +6,26 @@ from pathlib import Path
 
 import numpy as np
 
+from tactile_bench.figure_style import new_figure, save_figure
 from tactile_bench.summary import Curves, average_curves, object_labels
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_rmse_curves(curves: Curves, path: Path) -> Path:
-    """Fig. 7: mean RMSE with a +-1 sample std band, one line per agent, one panel per object plus the average."""
-    plt = _pyplot()
+    """Fig. 7: mean RMSE with a +-1 sample std band, one line per agent, one panel per object plus the average.
+
+    Args:
+        curves: the benchmark's curves.
+        path: the image file to write.
+
+    Returns:
+        ``path``.
+    """
     labels = object_labels(curves.objects)
     panels = [*curves.objects, "average"]
     columns = min(4, len(panels))
     rows = int(np.ceil(len(panels) / columns))
-    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.3 * rows), squeeze=False, sharex=True)
+    figure = new_figure(figsize=(4.2 * columns, 3.3 * rows))
+    axes = figure.subplots(rows, columns, squeeze=False, sharex=True)
     for axis, panel in zip(axes.ravel(), panels, strict=False):
         for agent in curves.agents:
             rmse = average_curves(curves, agent) if panel == "average" else curves.rmse_mm.get((panel, agent))
@@ -48,18 +48,28 @@ def plot_rmse_curves(curves: Curves, path: Path) -> Path:
     axes.ravel()[0].legend()
     figure.suptitle("mean RMSE; band: ±1 sample std over runs (none for a single run)", fontsize=10)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return save_figure(figure, path)
 
 
 def plot_contact_locations(curves: Curves, height_maps_m: dict[str, np.ndarray], extent_m: tuple[float, float],
                            path: Path, run: int = 0) -> Path:  # fmt: skip
-    """Fig. 8: one run's contacts over each object's benchmark height map; a row per object, a column per agent."""
-    plt = _pyplot()
+    """Fig. 8: one run's contacts over each object's benchmark height map; a row per object, a column per agent.
+
+    Args:
+        curves: the benchmark's curves.
+        height_maps_m: each object's benchmark surface, (N, N) [m] with x along the first axis;
+            an object without one has no background.
+        extent_m: the workspace's sides (x, y) [m].
+        path: the image file to write.
+        run: the index of the run shown (an agent with fewer runs shows its last).
+
+    Returns:
+        ``path``.
+    """
     labels = object_labels(curves.objects)
     rows, columns = len(curves.objects), len(curves.agents)
-    figure, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 2.6 * rows), squeeze=False)
+    figure = new_figure(figsize=(3.2 * columns, 2.6 * rows))
+    axes = figure.subplots(rows, columns, squeeze=False)
     for i, obj in enumerate(curves.objects):
         for j, agent in enumerate(curves.agents):
             axis = axes[i, j]
@@ -75,6 +85,4 @@ def plot_contact_locations(curves: Curves, height_maps_m: dict[str, np.ndarray],
             axis.set_xticks([])
             axis.set_yticks([])
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return save_figure(figure, path)

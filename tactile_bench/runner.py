@@ -36,14 +36,17 @@ import warnings
 import xml.etree.ElementTree as ET
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
+from joblib import Parallel, delayed
+from threadpoolctl import threadpool_limits
 
-import agents as agents_registry
+from agents import AgentSpec
 from agents.learned import SHIPPED_POLICY
+from tactile_env.env import TactileExploreEnv
 from tactile_env.ground_truth import GROUND_TRUTH_VERSION
 from tactile_env.objects import MESH_SUFFIXES
 
@@ -70,9 +73,17 @@ class RunSpec:
     The seed depends on the object, the run index and the base seed, not on the agent, so
     every agent meets the same episode (the same procedural shape, pose and noise).
 
-    ``content_hashes`` holds (path, SHA-256 hex digest) of every file the run reads: the
-    object's mesh file (and, for a .urdf, the collision meshes it names) and the learned
-    agent's model and configs. :func:`plan` fills it in; built-in objects and agents read none.
+    Attributes:
+        object: the object spec.
+        agent: the agent spec (``name`` or ``name:ARG``).
+        run: the run index.
+        seed: the episode's seed, :func:`run_seed`; the agent is seeded with it too.
+        contacts: the contact budget.
+        env_kwargs: the env's arguments besides the object and the budget.
+        content_hashes: (path, SHA-256 hex digest) of every file the run reads: the object's
+            mesh file (and, for a .urdf, the collision meshes it names) and the learned agent's
+            model and configs. :func:`plan` fills it in; built-in objects and agents read none.
+        agent_params: the agent's resolved parameters, :func:`agent_description`.
     """
 
     object: str
@@ -106,7 +117,16 @@ class RunSpec:
 
 
 def run_seed(base_seed: int, object_spec: str, run: int) -> int:
-    """The seed of run ``run`` on ``object_spec``, the same for every agent."""
+    """The seed of run ``run`` on ``object_spec``, the same for every agent.
+
+    Args:
+        base_seed: the benchmark's base seed.
+        object_spec: the object.
+        run: the run index.
+
+    Returns:
+        A 32-bit seed drawn from a ``SeedSequence`` of the three.
+    """
     sequence = np.random.SeedSequence([base_seed, zlib.crc32(object_spec.encode()), run])
     return int(sequence.generate_state(1)[0])
 
@@ -116,6 +136,20 @@ def plan(objects: Sequence[str], agents: Sequence[str], runs: int, contacts: int
     """Every (object, agent, run) of a benchmark, in a fixed order.
 
     The files each object and agent reads are hashed here, once per object and agent.
+
+    Args:
+        objects: the object specs.
+        agents: the agent specs (``name`` or ``name:ARG``).
+        runs: runs per object and agent.
+        contacts: the contact budget of every episode.
+        base_seed: the base seed of :func:`run_seed`.
+        env_kwargs: env arguments for every run.
+
+    Returns:
+        The runs, by object, then run, then agent.
+
+    Raises:
+        ValueError: an unknown agent or preset.
     """
     object_hashes = {obj: _content_hashes(object_files(obj)) for obj in dict.fromkeys(objects)}
     agent_hashes = {agent: _content_hashes(agent_files(agent)) for agent in dict.fromkeys(agents)}
@@ -140,17 +174,28 @@ def plan(objects: Sequence[str], agents: Sequence[str], runs: int, contacts: int
 def agent_description(agent_spec: str) -> str:
     """The resolved parameters of a fixed agent spec (``repr`` of the agent: defaults and preset).
 
-    Empty for ``learned``, whose policy files are hashed instead. An unknown agent or preset
-    raises ValueError here, before any run.
+    Args:
+        agent_spec: ``name`` or ``name:ARG``.
+
+    Returns:
+        ``Class(param=value, ...)``; empty for ``learned``, whose policy files are hashed instead.
+
+    Raises:
+        ValueError: an unknown agent or preset, here before any run.
     """
-    return agents_registry.AgentSpec.parse(agent_spec).description()
+    return AgentSpec.parse(agent_spec).description()
 
 
 def object_files(object_spec: str) -> list[Path]:
     """The files an object spec makes the env read: a mesh file, and for a .urdf the collision
     meshes it names (resolved as ``tactile_env.objects`` does: relative to the URDF's folder).
 
-    A URDF that cannot be parsed contributes only itself; the run reports the error.
+    Args:
+        object_spec: the object.
+
+    Returns:
+        The files; none for a built-in or procedural object. A URDF that cannot be parsed
+        contributes only itself; the run reports the error.
     """
     path = Path(os.fspath(object_spec).strip())
     suffix = path.suffix.lower()
@@ -170,24 +215,40 @@ def object_files(object_spec: str) -> list[Path]:
 
 
 def agent_files(agent_spec: str) -> list[Path]:
-    """The files an agent spec makes the agent read: for ``learned:PATH`` the policy's files
-    (``NAME.pt`` and ``NAME.json`` for a weights-only policy; an SB3 zip and every config the
-    agent may read its algorithm from); none for the other agents.
+    """The files an agent spec makes the agent read.
 
     The lookups mirror agents/learned.py and train/policy_file.py (``run_algo``), which this
     module does not import (they need torch): keep them in step.
+
+    Args:
+        agent_spec: ``name`` or ``name:ARG``.
+
+    Returns:
+        For ``learned:PATH`` the policy's files (``NAME.pt`` and ``NAME.json`` for a weights-only
+        policy; an SB3 zip and every config the agent may read its algorithm from); none for the
+        other agents.
+
+    Raises:
+        ValueError: an unknown agent or preset.
     """
-    name, _, argument = agent_spec.partition(":")
-    if name != "learned":
+    spec = AgentSpec.parse(agent_spec)
+    if spec.name != "learned":
         return []
-    model = Path(argument) if argument else SHIPPED_POLICY
+    model = Path(spec.argument) if spec.argument is not None else SHIPPED_POLICY
     if model.suffix in (".pt", ".json"):
         return [model.with_suffix(".pt"), model.with_suffix(".json")]
     return [model, model.with_suffix(".yml"), model.parent / "config.yml", model.parent.parent / "config.yml"]
 
 
 def _content_hashes(paths: Sequence[Path]) -> tuple[tuple[str, str], ...]:
-    """(path, SHA-256) of each file that exists; a missing file fails its run, which reports it."""
+    """(path, SHA-256) of each file that exists; a missing file fails its run, which reports it.
+
+    Args:
+        paths: the files.
+
+    Returns:
+        (path, hex digest) pairs, in order, each path once.
+    """
     hashes = {}
     for path in paths:
         try:
@@ -205,26 +266,20 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def make_agent(agent_spec: str, env: Any, seed: int):
-    """``name`` or ``name:ARG``: ARG is a model path for ``learned`` (none: the shipped policy), a preset otherwise."""
-    name, _, argument = agent_spec.partition(":")
-    if name == "learned":
-        return agents_registry.make(name, env, seed=seed, **({"path": argument} if argument else {}))
-    return agents_registry.make(name, env, seed=seed, preset=argument or None)
-
-
 def run_episode(spec: RunSpec) -> list[dict[str, Any]]:
-    """Run one episode and return its rows (one per contact, columns :data:`RESULT_COLUMNS`)."""
-    from threadpoolctl import threadpool_limits
+    """Run one episode.
 
-    import tactile_env  # noqa: F401 - registers the env id
-    from tactile_env.env import TactileExploreEnv
+    Args:
+        spec: the run.
 
+    Returns:
+        Its rows, one per contact, with the columns :data:`RESULT_COLUMNS`.
+    """
     # Parallel workers share the cores: one BLAS thread each.
     with threadpool_limits(limits=1):
         env = TactileExploreEnv(object=spec.object, max_contacts=spec.contacts, **spec.env_kwargs)
         try:
-            agent = make_agent(spec.agent, env, spec.seed)
+            agent = AgentSpec.parse(spec.agent).make(env, spec.seed)
             observation, info = env.reset(seed=spec.seed)
             agent.reset()
             start_rmse = info["rmse"]
@@ -251,6 +306,15 @@ def run_episode(spec: RunSpec) -> list[dict[str, Any]]:
 
 @dataclass
 class Outcome:
+    """How one run ended.
+
+    Attributes:
+        spec: the run.
+        rows: its rows (as :func:`run_episode` returns them), None if it failed.
+        error: the traceback of a failed run, None if it finished.
+        seconds: its wall-clock time [s].
+    """
+
     spec: RunSpec
     rows: list[dict[str, Any]] | None
     error: str | None
@@ -258,6 +322,7 @@ class Outcome:
 
 
 def _guarded(spec: RunSpec) -> Outcome:
+    """:func:`run_episode`, with an exception caught into the outcome, so that the other runs go on."""
     started = time.perf_counter()
     try:
         return Outcome(spec, run_episode(spec), None, time.perf_counter() - started)
@@ -272,6 +337,15 @@ def execute(
 
     ``specs`` is read as runs are started: serially one by one, by joblib a few (2 x ``jobs``)
     ahead of the workers, by Ray all at once.
+
+    Args:
+        specs: the runs.
+        jobs: parallel workers of the joblib backend (1: serially, in this process).
+        backend: ``joblib`` or ``ray``.
+        address: the Ray cluster for ``backend="ray"`` (None: start a local Ray).
+
+    Yields:
+        The outcome of each run.
     """
     if backend == "ray":
         yield from _execute_ray(specs, address)
@@ -279,14 +353,13 @@ def execute(
         for spec in specs:
             yield _guarded(spec)
     else:
-        from joblib import Parallel, delayed
-
         yield from Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_guarded)(s) for s in specs)
 
 
 def _execute_ray(specs: Iterable[RunSpec], address: str | None) -> Iterator[Outcome]:
+    """The outcomes of ``specs`` run as Ray tasks, one CPU each, in the order they finish."""
     try:
-        import ray
+        import ray  # the optional ray extra: imported only when its backend is asked for
     except ImportError as error:
         raise RuntimeError("the ray backend needs Ray: pip install 'tactile-explore[ray]'") from error
     started_here = not ray.is_initialized()
@@ -322,6 +395,18 @@ def run_benchmark(
     ``out`` finished meanwhile. Runs that another benchmark has claimed are left to it; once
     this benchmark's own runs are done it waits for them (``on_wait`` is called with them each
     time it starts waiting) and runs those that were given up unfinished.
+
+    Args:
+        specs: the runs, as :func:`plan` makes them.
+        out: the output folder (``out/runs``, ``out/results.csv``, ``out/errors.csv``).
+        jobs: parallel workers of the joblib backend.
+        backend: ``joblib`` or ``ray``.
+        address: the Ray cluster for ``backend="ray"`` (None: start a local Ray).
+        progress: called with each outcome as it comes.
+        on_wait: called with the runs another benchmark holds, each time this one starts waiting for them.
+
+    Returns:
+        Counts of the runs ``done``, ``skipped`` and ``failed``.
     """
     run_dir = out / "runs"
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -450,6 +535,7 @@ class _Claim:
         return None
 
     def release(self) -> None:
+        """Delete the lock file, then let go of the lock (in that order: see :meth:`take`)."""
         if self.fd is None:
             return
         with contextlib.suppress(FileNotFoundError):
@@ -472,9 +558,11 @@ def _checked(outcome: Outcome) -> Outcome:
 
 def _prepare_ground_truths(specs: Sequence[RunSpec]) -> None:
     """Scan each object once here, so parallel workers read its ground truth from the disk cache
-    instead of all scanning the same object at the same time. Errors are left to the runs."""
-    from tactile_env.env import TactileExploreEnv
+    instead of all scanning the same object at the same time. Errors are left to the runs.
 
+    Args:
+        specs: the runs about to start.
+    """
     seen = set()
     for spec in specs:
         key = (spec.object, tuple(sorted(spec.env_kwargs.items())))
@@ -495,6 +583,13 @@ def merge_results(specs: Sequence[RunSpec], out: Path) -> Path:
     """Write ``out/results.csv`` from the valid run files of ``specs``, in plan order.
 
     A missing run file is left out; a damaged one is left out with a :class:`RunFileWarning`.
+
+    Args:
+        specs: the benchmark's runs.
+        out: the output folder.
+
+    Returns:
+        The path of ``results.csv``.
     """
     path = out / "results.csv"
     with _atomic_open(path) as handle:
@@ -519,6 +614,13 @@ def read_run_file(path: Path, spec: RunSpec) -> list[list[str]]:
     ``spec.contacts`` rows of as many fields; steps 1..N in order, each once; object, agent,
     run and seed those of ``spec``; every other field a finite number.
 
+    Args:
+        path: the run file.
+        spec: the run it should hold.
+
+    Returns:
+        The data rows, as lists of strings.
+
     Raises:
         FileNotFoundError: there is no file at ``path``.
         RunFileError: the file is unreadable or not valid; the message names it and says why.
@@ -538,7 +640,15 @@ def read_run_file(path: Path, spec: RunSpec) -> list[list[str]]:
 
 
 def run_file_problem(path: Path, spec: RunSpec) -> str | None:
-    """None if ``path`` holds a complete, valid run of ``spec``, else why not (naming the file)."""
+    """Why ``path`` does not hold a complete, valid run of ``spec``.
+
+    Args:
+        path: the run file.
+        spec: the run it should hold.
+
+    Returns:
+        None if it does, else the reason, naming the file.
+    """
     try:
         read_run_file(path, spec)
     except FileNotFoundError:
@@ -637,7 +747,3 @@ def _write_errors(path: Path, failures: Sequence[Outcome]) -> None:
         for outcome in failures:
             spec = outcome.spec
             writer.writerow([spec.object, spec.agent, spec.run, spec.seed, outcome.error])
-
-
-def spec_dicts(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
-    return [asdict(s) for s in specs]

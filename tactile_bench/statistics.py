@@ -23,7 +23,14 @@ BOOTSTRAP_RESAMPLES = 9999
 
 
 def sample_std(values: np.ndarray) -> float | None:
-    """The sample standard deviation (ddof = 1) of ``values`` (n,); ``None`` when n < 2."""
+    """The sample standard deviation (ddof = 1) of ``values``.
+
+    Args:
+        values: the sample, (n,).
+
+    Returns:
+        The standard deviation; ``None`` when n < 2.
+    """
     values = np.asarray(values, dtype=float)
     return float(np.std(values, ddof=1)) if len(values) >= 2 else None
 
@@ -32,6 +39,13 @@ def bootstrap_ci(values: np.ndarray, confidence_level: float = CONFIDENCE_LEVEL)
     """The BCa bootstrap confidence interval (low, high) of the mean of ``values`` (n,); ``None`` when n < 2.
 
     When every value is the same the interval is that value: a bootstrap has nothing to resample.
+
+    Args:
+        values: the sample, (n,).
+        confidence_level: the interval's coverage, in (0, 1).
+
+    Returns:
+        The interval; ``None`` when n < 2.
     """
     values = np.asarray(values, dtype=float)
     if len(values) < 2:
@@ -48,6 +62,7 @@ def bootstrap_ci(values: np.ndarray, confidence_level: float = CONFIDENCE_LEVEL)
 
 
 def _bootstrap(values: np.ndarray, confidence_level: float, method: str) -> tuple[float, float]:
+    """scipy's bootstrap interval of the mean by ``method`` (``BCa`` or ``percentile``), from the fixed seed."""
     result = stats.bootstrap(
         (values,),
         np.mean,
@@ -60,10 +75,20 @@ def _bootstrap(values: np.ndarray, confidence_level: float, method: str) -> tupl
 
 
 def paired_wilcoxon_p(values: np.ndarray, reference: np.ndarray) -> float | None:
-    """Two-sided Wilcoxon signed-rank p-value of paired samples (n,) and (n,); ``None`` when n < 2.
+    """Two-sided Wilcoxon signed-rank p-value of paired samples.
 
     Pairs that are exactly equal are dropped (scipy's ``zero_method="wilcox"``); when all are,
     the two agents did the same and p = 1.
+
+    Args:
+        values: one agent's sample, (n,).
+        reference: the reference agent's sample, (n,), paired with ``values`` by position.
+
+    Returns:
+        The p-value; ``None`` when n < 2.
+
+    Raises:
+        ValueError: the samples differ in shape.
     """
     values, reference = np.asarray(values, dtype=float), np.asarray(reference, dtype=float)
     if values.shape != reference.shape:
@@ -76,6 +101,14 @@ def paired_wilcoxon_p(values: np.ndarray, reference: np.ndarray) -> float | None
 
 
 def paired(values: Mapping[Hashable, float], reference: Mapping[Hashable, float]) -> tuple[np.ndarray, np.ndarray]:
-    """The values at the pairing keys (run indices, or (object, run) pairs) both have, in key order."""
+    """The values at the pairing keys (run indices, or (object, run) pairs) both have, in key order.
+
+    Args:
+        values: one agent's values by key.
+        reference: the reference agent's values by key.
+
+    Returns:
+        The two samples, (n,) each, paired by position.
+    """
     keys = sorted(set(values) & set(reference))
     return np.array([values[k] for k in keys]), np.array([reference[k] for k in keys])

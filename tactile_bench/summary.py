@@ -23,6 +23,7 @@ from tactile_bench.statistics import (
     sample_std,
 )
 from tactile_env.objects import MESH_SUFFIXES
+from tactile_env.validation import check_integer
 
 CHECKPOINTS = (25, 50, 100, 150)
 AVERAGE = "average"
@@ -30,7 +31,18 @@ AVERAGE = "average"
 
 @dataclass
 class Curves:
-    """RMSE curves by (object, agent): arrays (n_runs, contacts + 1) [mm], column 0 the start RMSE."""
+    """A benchmark's complete runs, by (object, agent), runs in the order of their index.
+
+    Attributes:
+        rmse_mm: RMSE curves, (n_runs, contacts + 1) [mm], column 0 the start RMSE.
+        on_object: whether each contact touched the object, (n_runs, contacts) of 0 or 1.
+        total_time_s: the robot time up to each contact, (n_runs, contacts) [s].
+        decision_ms: the agent's time for each decision, (n_runs, contacts) [ms].
+        contacts_xy: each run's contacts (x, y), (contacts, 2) [m].
+        objects: the object specs, in the order of the file.
+        agents: the agent specs, in the order of the file.
+        run_ids: the run index of each row of the arrays, (n_runs,).
+    """
 
     rmse_mm: dict[tuple[str, str], np.ndarray]
     on_object: dict[tuple[str, str], np.ndarray]
@@ -50,13 +62,20 @@ def load_curves(results_csv: Path, contacts: int | None = None) -> Curves:
     run's own last step, and then every complete run must have the same N. Each run left out
     is named in a ``RuntimeWarning``.
 
+    Args:
+        results_csv: a benchmark's ``results.csv``.
+        contacts: the benchmark's contact budget; None to take each run's own last step.
+
+    Returns:
+        The complete runs' curves.
+
     Raises:
         ValueError: ``results_csv`` is not a UTF-8 CSV with the benchmark's columns, ``contacts``
             is not a positive integer, or (``contacts`` not given) complete runs of different
             lengths are found.
     """
-    if contacts is not None and (isinstance(contacts, bool) or not isinstance(contacts, int) or contacts < 1):
-        raise ValueError(f"contacts must be a positive integer (the benchmark's budget) or None, got {contacts!r}")
+    if contacts is not None:
+        check_integer("contacts", contacts, minimum=1)
     runs = _read_runs(Path(results_csv))
     steps_of: dict[tuple[str, str, str], int] = {}
     for key, rows in runs.items():
@@ -164,6 +183,12 @@ def object_labels(objects: list[str]) -> dict[str, str]:
     """How tables and plots name each object spec: a mesh file by its stem (``meshes/mug.obj`` -> ``mug``).
 
     Two files with the same stem keep their whole spec, so that no two objects share a name.
+
+    Args:
+        objects: the object specs.
+
+    Returns:
+        The label of each spec.
     """
     stems = {obj: Path(obj).stem if obj.lower().endswith(MESH_SUFFIXES) else obj for obj in objects}
     counts = Counter(stems.values())
@@ -174,6 +199,13 @@ def average_curves(curves: Curves, agent: str) -> np.ndarray | None:
     """Per run index, the RMSE curve averaged over objects: (n_runs, contacts + 1).
 
     Only run indices finished on every object enter, matched by index (so by seed).
+
+    Args:
+        curves: the benchmark's curves.
+        agent: the agent spec.
+
+    Returns:
+        The averaged curves [mm]; None if the agent lacks an object or no run index is on every object.
     """
     keys = [(obj, agent) for obj in curves.objects]
     if any(key not in curves.rmse_mm for key in keys):
@@ -218,6 +250,18 @@ def summarise(
     ``reference`` (:mod:`tactile_bench.statistics`). Runs are paired by run index (the seed) within
     an object, by (object, run) in the average row. ``None`` stands where a statistic is undefined
     (a single run, no reference).
+
+    Args:
+        curves: the benchmark's curves.
+        target_rmse_mm: the RMSE of the contacts- and robot-time-to-target statistics [mm].
+        reference: the agent the p-values compare with; None for no tests.
+        env_kwargs: the runs' env arguments, recorded in the summary.
+
+    Returns:
+        The summary (what ``summary.json`` holds): statistics by object label (and ``average``), then agent.
+
+    Raises:
+        ValueError: ``reference`` has no complete runs.
     """
     if reference is not None and reference not in curves.agents:
         raise ValueError(f"reference agent {reference!r} has no complete runs; agents: {', '.join(curves.agents)}")
@@ -305,7 +349,14 @@ def _p_value(p: float | None) -> str:
 
 
 def markdown_table(summary: dict) -> str:
-    """The summary as Markdown: the main table (mean ± sample std), then the confidence intervals and p-values."""
+    """The summary as Markdown: the main table (mean ± sample std), then the confidence intervals and p-values.
+
+    Args:
+        summary: a summary from :func:`summarise`.
+
+    Returns:
+        The two tables with their notes.
+    """
     sample = next(iter(next(iter(summary["objects"].values())).values()))
     checkpoints = sorted(
         int(key.split("_")[2]) for key in sample if key.startswith("rmse_at_") and key.endswith("_mean")
@@ -360,6 +411,18 @@ def markdown_table(summary: dict) -> str:
 def write_summary(
     curves: Curves, out: Path, target_rmse_mm: float, reference: str | None = None, env_kwargs: dict | None = None
 ) -> dict:
+    """:func:`summarise` the curves into ``out/summary.json`` and, as :func:`markdown_table`, ``out/summary.md``.
+
+    Args:
+        curves: the benchmark's curves.
+        out: the output folder.
+        target_rmse_mm: the RMSE of the to-target statistics [mm].
+        reference: the agent the p-values compare with; None for no tests.
+        env_kwargs: the runs' env arguments, recorded in the summary.
+
+    Returns:
+        The summary.
+    """
     summary = summarise(curves, target_rmse_mm, reference, env_kwargs)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "summary.md").write_text(markdown_table(summary))
