@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from tactile_bench.runner import plan, run_benchmark
 
-DATA_DIR = Path(__file__).parent / "data"
+REPO_ROOT = Path(__file__).resolve().parent.parent
+#: Object specs name files relative to the repository root (the plans run there): a run's seed
+#: is drawn from its object spec, so an absolute path would give other seeds in another clone.
+DATA_DIR = Path("tests/data")
 #: The column that holds wall-clock timings, the only one allowed to differ between runs.
 TIMING_COLUMNS = ("decision_ms",)
 
@@ -33,17 +37,23 @@ PLANS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, Any]]] = {
 
 
 def reference_path(name: str) -> Path:
-    return DATA_DIR / f"reference_benchmark_{name}.csv"
+    return REPO_ROOT / DATA_DIR / f"reference_benchmark_{name}.csv"
 
 
 def run_plan(name: str, out_dir: Path) -> str:
     """The results CSV of plan ``name`` without its timing columns, as text.
 
-    Object names are written relative to this folder, so that the text is the same in every clone.
+    The plan runs in the repository root, whose relative paths the object specs are.
     """
     objects, agents, env_kwargs = PLANS[name]
-    specs = plan(list(objects), list(agents), runs=1, contacts=CONTACTS, base_seed=0, env_kwargs=env_kwargs)
-    counts = run_benchmark(specs, out_dir, jobs=1)
+    out_dir = Path(out_dir).resolve()
+    working_dir = Path.cwd()
+    os.chdir(REPO_ROOT)
+    try:
+        specs = plan(list(objects), list(agents), runs=1, contacts=CONTACTS, base_seed=0, env_kwargs=env_kwargs)
+        counts = run_benchmark(specs, out_dir, jobs=1)
+    finally:
+        os.chdir(working_dir)
     if counts["failed"]:
         raise RuntimeError(f"{counts['failed']} reference run(s) failed; see {out_dir / 'errors.csv'}")
     with (out_dir / "results.csv").open(newline="") as handle:
@@ -52,9 +62,7 @@ def run_plan(name: str, out_dir: Path) -> str:
     text = io.StringIO()
     writer = csv.DictWriter(text, columns, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
-    for row in rows:
-        row["object"] = row["object"].replace(str(DATA_DIR), "tests/data")
-        writer.writerow(row)
+    writer.writerows(rows)
     return text.getvalue()
 
 
