@@ -2,12 +2,16 @@
 
 Two kinds of file hold one:
 
-- ``NAME.pt`` beside ``NAME.json`` (:mod:`train.policy_file`): weights and a data-only
+- ``NAME.pt`` beside ``NAME.json`` (:mod:`agents.policy_file`): weights and a data-only
   description; loading runs no code of the file. ``python -m train`` writes ``policy.pt`` into
   every run, the shipped policy is one, and ``python -m train.export`` converts a zip.
 - an SB3 ``.zip`` (``model.zip``, a checkpoint, rl-zoo3's output): SB3 unpickles it, so a
   crafted zip runs whatever code it names. **Load only files you trust**; each load warns
   with :class:`UntrustedFileWarning`.
+
+:func:`policy_files` lists the files the agent reads for a path. The shipped policy lies in
+``agents/policies/``, package data of :mod:`agents`. Loading a policy needs the optional
+``train`` extra (torch, stable-baselines3), imported only then: ``import agents`` works without it.
 """
 
 from __future__ import annotations
@@ -20,13 +24,31 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent, EnvLike
+from agents.policy_paths import config_path, run_config_files
 from tactile_env.workspace import Workspace
 
 #: The policy shipped with the package, in the format that runs no code when loaded (see train/README.md).
-SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "train" / "policies" / "ppo_tactile.pt"
+SHIPPED_POLICY = Path(__file__).resolve().parent / "policies" / "ppo_tactile.pt"
 
 #: What ``path`` may end with: a weights-only policy (either file of the pair) or an SB3 zip.
 POLICY_SUFFIXES = (".pt", ".json", ".zip")
+
+
+def policy_files(path: str | Path | None) -> list[Path]:
+    """The files a learned agent reads for ``path`` (those that exist; the others are looked for).
+
+    Args:
+        path: The agent's ``path``, or None for the shipped policy :data:`SHIPPED_POLICY`.
+
+    Returns:
+        ``NAME.pt`` and ``NAME.json`` for a weights-only policy (``path`` names either); for
+        any other path, taken as an SB3 zip, the zip and then every run config its algorithm
+        may be read from (:func:`agents.policy_paths.run_config_files`).
+    """
+    model = SHIPPED_POLICY if path is None else Path(path)
+    if model.suffix in (".pt", ".json"):
+        return [model.with_suffix(".pt"), config_path(model)]
+    return [model, *run_config_files(model)]
 
 
 class UntrustedFileWarning(UserWarning):
@@ -44,17 +66,20 @@ class LearnedAgent(Agent):
     folder above a checkpoint, or ``<name>.yml`` beside ``<name>.zip``); without one, PPO and
     then SAC are tried. Both kinds decide identically for the same weights.
 
-    Arguments:
-        workspace: the workspace, or an env whose ``.unwrapped.workspace`` is one.
-        seed: with ``deterministic=False``, seeds torch's generator when the policy is loaded
+    Args:
+        workspace: The workspace, or an env whose ``.unwrapped.workspace`` is one.
+        seed: With ``deterministic=False``, seeds torch's generator when the policy is loaded
             and at every :meth:`reset`, so the sampled actions repeat; ``None`` leaves it alone.
-        path: ``runs/NAME/policy.pt``, the shipped ``train/policies/ppo_tactile.pt`` (the
-            default), or a trusted SB3 ``.zip``.
-        deterministic: act with the mean (mode) of the policy; False samples from it.
+        path: ``runs/NAME/policy.pt``, the shipped :data:`SHIPPED_POLICY` (the default,
+            ``agents/policies/ppo_tactile.pt``), or a trusted SB3 ``.zip``.
+        deterministic: Act with the mean (mode) of the policy; False samples from it.
 
-    Attributes set by decisions:
-        policy_: the loaded SB3 policy (``policy_.predict`` acts).
-        algo_: its algorithm, "ppo" or "sac".
+    Attributes:
+        policy_: The loaded SB3 policy (``policy_.predict`` acts), set at the first decision.
+        algo_: Its algorithm, "ppo" or "sac".
+
+    Raises:
+        ValueError: ``path`` does not end in .pt, .json or .zip.
     """
 
     def __init__(
@@ -87,8 +112,20 @@ class LearnedAgent(Agent):
     ) -> tuple[np.ndarray, None]:
         """The next action for one observation ((2,) float32) or a batch of them ((n_envs, 2)).
 
-        The policies are feed-forward, so ``state`` and ``episode_start`` are ignored. The action
-        is the policy's mean only if both ``deterministic`` here and the agent's are True.
+        Args:
+            obs: The env's Dict observation, or a batch of them (a leading axis on every entry).
+            state: Ignored: the policies are feed-forward.
+            episode_start: Ignored, likewise.
+            deterministic: The action is the policy's mean only if both this and the agent's
+                ``deterministic`` are True.
+
+        Returns:
+            The action(s), clipped to [-1, 1], and None (no recurrent state).
+
+        Raises:
+            ValueError: The policy was trained with another ``max_contacts``; or (at the first
+                call) its file is damaged.
+            FileNotFoundError: (At the first call) a file of the policy is missing.
         """
         if not hasattr(self, "policy_"):
             self._load()
@@ -106,7 +143,7 @@ class LearnedAgent(Agent):
 
     def _load(self) -> None:
         # stable-baselines3 and torch come with the optional train extra: imported only when a policy is used.
-        from train.policy_file import load_policy, load_sb3_model
+        from agents.policy_file import load_policy, load_sb3_model
 
         path = Path(self.path)
         if path.suffix == ".zip":

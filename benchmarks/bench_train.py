@@ -22,13 +22,15 @@ import torch as th
 from stable_baselines3 import PPO
 
 from tactile_env.env import TactileExploreEnv
-from train.config import algo_kwargs, object_specs, resolve
+from tactile_env.objects import FAMILY_SPECS, expand_object_specs
+from tactile_env.validation import integer_argument
+from train.config import algo_kwargs, resolve
 from train.envs import make_vec_env
 
 
 def learn_steps_per_s(objects: str, n_envs: int, timesteps: int, max_contacts: int, seed: int) -> float:
     config = resolve("ppo", objects=objects, max_contacts=max_contacts, n_envs=n_envs, timesteps=timesteps, seed=seed)
-    env = make_vec_env(object_specs(objects), config.make_env_kwargs(), n_envs)
+    env = make_vec_env(expand_object_specs(objects), config.make_env_kwargs(), n_envs)
     try:
         model = PPO(env=env, **algo_kwargs(config))
         start = time.perf_counter()
@@ -39,7 +41,7 @@ def learn_steps_per_s(objects: str, n_envs: int, timesteps: int, max_contacts: i
 
 
 def env_steps_per_s(objects: str, n_envs: int, timesteps: int, max_contacts: int, seed: int) -> float:
-    env = make_vec_env(object_specs(objects), {"max_contacts": max_contacts}, n_envs)
+    env = make_vec_env(expand_object_specs(objects), {"max_contacts": max_contacts}, n_envs)
     try:
         env.seed(seed)
         env.reset()
@@ -65,8 +67,8 @@ def new_shape_reset_s(seed: int) -> float:
 
 def warm_up(objects: str) -> None:
     """Scan the ground truth of each fixed object into the cache, so that no timing includes it."""
-    for spec in object_specs(objects):
-        if spec not in ("random", "random-test"):
+    for spec in expand_object_specs(objects):
+        if spec not in FAMILY_SPECS:
             env = TactileExploreEnv(object=spec, max_contacts=1)
             env.reset(seed=0)
             env.close()
@@ -76,9 +78,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--objects", default="arch,random", help="object specs to measure, comma-separated")
     parser.add_argument("--n-envs", default="1,2", help="numbers of envs, comma-separated")
-    parser.add_argument("--timesteps", type=int, default=2048, help="env steps per run")
-    parser.add_argument("--max-contacts", type=int, default=150)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--timesteps", type=integer_argument(minimum=1), default=2048, help="env steps per run")
+    parser.add_argument("--max-contacts", type=integer_argument(minimum=1), default=150)
+    parser.add_argument("--repeats", type=integer_argument(minimum=1), default=3)
     args = parser.parse_args()
     th.set_num_threads(1)
     # A fresh cache (inherited by the SubprocVecEnv workers): shapes scanned earlier do not count.
@@ -94,7 +96,7 @@ def measure(args: argparse.Namespace) -> None:
     print(f"PPO, train/hyperparams/ppo.yml, {args.timesteps} steps per run, max_contacts={args.max_contacts}, "
           f"median of {args.repeats} runs, torch threads 1")  # fmt: skip
     print(f"{'object':>8}  {'n_envs':>6}  {'learn [steps/s]':>15}  {'envs only [steps/s]':>19}")
-    for objects in object_specs(args.objects):
+    for objects in expand_object_specs(args.objects):
         warm_up(objects)
         for n_envs in (int(n) for n in args.n_envs.split(",")):
             # Seeds differ between runs (and env i of a run gets seed + i): no run meets a shape scanned before.

@@ -26,18 +26,18 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import tactile_env
 from agents.learned import SHIPPED_POLICY, LearnedAgent, UntrustedFileWarning
+from agents.policy_file import load_policy
+from agents.tactile_extractor import TactileExtractor
 from train import export
 from train.callbacks import final_rmse_mm
 from train.checkpoints import checkpoints, latest_checkpoint
 from train.cli import main, parser
 from train.config import EXTRACTOR_CLASS_PATHS, algo_kwargs, read_policy_kwargs_string, resolve, resolve_policy_kwargs
 from train.envs import ObjectSampler, make_vec_env
-from train.features import TactileExtractor
-from train.policy_file import load_policy
 from train.run import read_config, train
 
 REPO = Path(__file__).resolve().parent.parent
-SHIPPED_ZIP = REPO / "train" / "policies" / "ppo_tactile.zip"
+SHIPPED_ZIP = SHIPPED_POLICY.with_suffix(".zip")
 MAX_CONTACTS = 10
 TINY_HYPERPARAMS = {
     "policy": "MultiInputPolicy",
@@ -133,7 +133,7 @@ def test_the_shipped_policy_kwargs_strings_read_as_before():
             "features_extractor_class": TactileExtractor,
             "net_arch": [64, 64],
         },
-        REPO / "train" / "policies" / "ppo_tactile.yml": ppo,
+        SHIPPED_POLICY.with_suffix(".yml"): ppo,  # the run's record: the extractor's path before it moved
     }
     for path, kwargs in expected.items():
         content = yaml.safe_load(path.read_text())
@@ -157,6 +157,7 @@ def test_the_shipped_policy_kwargs_strings_read_as_before():
         "get_class_by_name('os.system')",
         "dict(features_extractor_class=get_class_by_name('subprocess.Popen'))",
         "get_class_by_name('train.features.th')",  # a module attribute that is not an extractor
+        "get_class_by_name('agents.tactile_extractor.th')",
         "__import__('os').system('true')",
         "().__class__.__base__.__subclasses__()",
         "nn.modules.activation",
@@ -224,8 +225,10 @@ def test_a_file_without_the_env_id_raises(tmp_path):
         (["--algo", "dqn", "--out", "x"], "invalid choice"),
         (["--algo", "ppo", "--out", "x", "--timesteps", "0"], "positive integer"),
         (["--algo", "ppo", "--out", "x", "--n-envs", "-2"], "positive integer"),
-        (["--algo", "ppo", "--out", "x", "--max-contacts", "1.5"], "must be an integer"),
-        (["--algo", "ppo", "--out", "x", "--objects", "arch,,wave"], "empty entry"),
+        (["--algo", "ppo", "--out", "x", "--max-contacts", "1.5"], "must be a positive integer, got '1.5'"),
+        (["--algo", "ppo", "--out", "x", "--seed", "-1"], "must be an integer >= 0, got '-1'"),
+        (["--algo", "ppo", "--out", "x", "--objects", "arch,,wave"], "empty object spec"),
+        (["--algo", "ppo", "--out", "x", "--objects", "random:3-1"], "empty shape range"),
         (["--algo", "ppo", "--out", "x", "--objects", "arch,cube"], "unknown object 'cube'"),
         (["--algo", "ppo", "--out", "x", "--eval-objects", "random-test:x"], "random-test:x"),
         (["--out", "x"], "--algo is required"),

@@ -120,13 +120,17 @@ class HeldOutEvalCallback(BaseCallback):
     training starts (if the history is empty) and when it ends, so the curve has both ends;
     once ``stop`` has received a signal no evaluation starts, so that the run exits quickly.
 
-    Arguments:
-        objects: env object specs never trained on (test-family shapes, the paper's objects).
-        env_kwargs: keyword arguments of the evaluation env (those of the training envs).
-        eval_freq: env steps (all envs together) between evaluations.
-        out_dir: the run directory.
-        seed: the seed of every evaluation episode.
-        stop: the run's :class:`StopOnSignal`, if any.
+    Args:
+        objects: Env object specs never trained on (test-family shapes, the paper's objects).
+        env_kwargs: Keyword arguments of the evaluation env (those of the training envs).
+        eval_freq: Env steps (all envs together) between evaluations.
+        out_dir: The run directory.
+        seed: The seed of every evaluation episode.
+        verbose: 1 prints each evaluation's mean; 0 is quiet.
+        stop: The run's :class:`StopOnSignal`, if any.
+
+    Raises:
+        ValueError: ``objects`` is empty.
     """
 
     def __init__(

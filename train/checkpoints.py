@@ -18,6 +18,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
 from tactile_env.disk_cache import write_atomically
+from tactile_env.validation import check_integer
 
 CHECKPOINT_PREFIX = "model"
 CHECKPOINT_DIR = "checkpoints"
@@ -96,10 +97,8 @@ class CheckpointEvery(BaseCallback):
 
     def __init__(self, out_dir: str | Path, interval_steps: int, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if isinstance(interval_steps, bool) or not isinstance(interval_steps, int) or interval_steps < 1:
-            raise ValueError(f"interval_steps must be a positive integer, got {interval_steps!r}")
         self.out_dir = Path(out_dir)
-        self.interval_steps = interval_steps
+        self.interval_steps = check_integer("interval_steps", interval_steps, minimum=1)
 
     def _on_training_start(self) -> None:
         self._next_save = (self.num_timesteps // self.interval_steps + 1) * self.interval_steps

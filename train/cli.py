@@ -9,45 +9,35 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from tactile_env.objects import make_object
+from agents.sb3_classes import ALGOS
+from tactile_env.objects import expand_object_specs, make_object
+from tactile_env.validation import integer_argument
 from tactile_env.workspace import Workspace
 from train.checkpoints import NothingToResumeError
-from train.config import ALGOS, DEFAULT_EVAL_OBJECTS, TrainConfig, object_specs, resolve
+from train.config import DEFAULT_EVAL_OBJECTS, TrainConfig, resolve
 from train.run import TrainingInterruptedError, read_config, train
 
 #: Options that a resumed run takes from its config.yml and that may not be given with --resume.
 RESUME_FIXED = ("objects", "n_envs", "seed", "max_contacts", "config")
 
-
-def positive_int(text: str) -> int:
-    value = _int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    value = _int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
-
-
-def _int(text: str) -> int:
-    try:
-        # "1e5" and "100_000" are common ways of writing step counts.
-        value = float(text.replace("_", ""))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if not value.is_integer():
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}")
-    return int(value)
+_positive_integer = integer_argument(minimum=1)
+_non_negative_integer = integer_argument(minimum=0)
 
 
 def object_list(text: str) -> str:
-    """A comma-separated list of env object specs, each checked by building it (a draw for "random")."""
+    """An argparse type: an object list, each spec checked by building it (a draw for "random").
+
+    Args:
+        text: An object list of :func:`tactile_env.objects.expand_object_specs`.
+
+    Returns:
+        ``text`` as given (it is expanded again where it is used).
+
+    Raises:
+        argparse.ArgumentTypeError: An entry is malformed, unknown or its file is missing.
+    """
     try:
-        for spec in object_specs(text):
+        for spec in expand_object_specs(text):
             make_object(spec, Workspace(), np.random.default_rng(0))
     except (ValueError, FileNotFoundError) as error:
         raise argparse.ArgumentTypeError(str(error)) from None
@@ -68,13 +58,15 @@ def parser() -> argparse.ArgumentParser:
         "a built-in name, a mesh path) or a comma-separated list of them, one drawn per episode; random:A-B is "
         "the pool random:A..random:B (default: env_kwargs.object of the config, else random)",
     )
-    p.add_argument("--timesteps", type=positive_int, help="total env steps (default: n_timesteps of the config)")
+    p.add_argument("--timesteps", type=_positive_integer, help="total env steps (default: n_timesteps of the config)")
     p.add_argument(
-        "--n-envs", type=positive_int, help="parallel envs, SubprocVecEnv if > 1 (default: the config's, else 1)"
+        "--n-envs", type=_positive_integer, help="parallel envs, SubprocVecEnv if > 1 (default: the config's, else 1)"
     )
-    p.add_argument("--seed", type=non_negative_int, help="seed of the model and the envs (default 0)")
+    p.add_argument("--seed", type=_non_negative_integer, help="seed of the model and the envs (default 0)")
     p.add_argument("--out", required=True, help="the run directory, e.g. runs/NAME")
-    p.add_argument("--max-contacts", type=positive_int, help="contacts per episode (default: the config's, else 150)")
+    p.add_argument(
+        "--max-contacts", type=_positive_integer, help="contacts per episode (default: the config's, else 150)"
+    )
     p.add_argument("--config", help="rl-zoo3-style hyperparameter YAML (default train/hyperparams/ALGO.yml)")
     p.add_argument(
         "--eval-objects",
@@ -82,14 +74,18 @@ def parser() -> argparse.ArgumentParser:
         default=",".join(DEFAULT_EVAL_OBJECTS),
         help="held-out objects of the evaluation, comma-separated (default: random-test:0-4 and the six paper objects)",
     )
-    p.add_argument("--eval-freq", type=non_negative_int, default=10_000, help="env steps between evaluations; 0: none")
+    p.add_argument(
+        "--eval-freq", type=_non_negative_integer, default=10_000, help="env steps between evaluations; 0: none"
+    )
     p.add_argument(
         "--checkpoint-freq",
-        type=positive_int,
+        type=_positive_integer,
         help="env steps between checkpoints (default: min(10000, max(timesteps // 10, one rollout)); "
         "SIGINT or SIGTERM also saves one before exiting)",
     )
-    p.add_argument("--torch-threads", type=positive_int, default=1, help="torch threads of the learner (default 1)")
+    p.add_argument(
+        "--torch-threads", type=_positive_integer, default=1, help="torch threads of the learner (default 1)"
+    )
     p.add_argument(
         "--resume",
         action="store_true",
@@ -112,7 +108,7 @@ def config_from_args(args: argparse.Namespace, p: argparse.ArgumentParser) -> Tr
             n_envs=args.n_envs,
             timesteps=args.timesteps,
             seed=0 if args.seed is None else args.seed,
-            eval_objects=tuple(object_specs(args.eval_objects)) if args.eval_freq else (),
+            eval_objects=tuple(expand_object_specs(args.eval_objects)) if args.eval_freq else (),
             eval_freq=args.eval_freq,
             checkpoint_freq=args.checkpoint_freq,
             torch_threads=args.torch_threads,

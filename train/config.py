@@ -7,20 +7,21 @@ A hyperparameter file is YAML keyed by env id, as rl-zoo3 keeps them::
       n_timesteps: 100000          # default of --timesteps
       n_envs: 2                    # default of --n-envs
       learning_rate: 3.0e-4        # or "lin_3e-4", rl-zoo3's linear schedule
-      policy_kwargs: "dict(features_extractor_class=get_class_by_name('train.features.TactileExtractor'))"
+      policy_kwargs: "dict(features_extractor_class=get_class_by_name('agents.tactile_extractor.TactileExtractor'))"
       env_kwargs: {max_contacts: 150}
 
 ``policy_kwargs`` is either an rl-zoo3 string or a mapping. rl-zoo3 ``eval``-s its strings;
 here :func:`read_policy_kwargs_string` reads them with :mod:`ast` and accepts data only
 (``dict(key=value, ...)``, ``{...}``, lists, tuples, numbers, strings, True/False/None) plus
-three kinds of names: ``nn.<Activation>`` for the classes of :data:`ACTIVATIONS`,
-``get_class_by_name('<path>')`` for the paths of :data:`EXTRACTOR_CLASS_PATHS`, and the
-extractor classes ``TactileExtractor``, ``CombinedExtractor``. Nothing else can be reached
-(``get_class_by_name('os.system')`` is refused), so a hyperparameter file runs no code. A
-mapping's ``features_extractor_class`` is a name of :data:`train.features.FEATURE_EXTRACTORS`
-(``tactile``, ``combined``) or one of those class paths, its ``activation_fn`` a name of
-:data:`ACTIVATIONS`. The file's strings are kept as they are in the run's ``config.yml``; they
-are resolved into objects only when the model is built (:func:`algo_kwargs`).
+three kinds of names: ``nn.<Activation>`` for the classes of
+:data:`agents.sb3_classes.ACTIVATIONS`, ``get_class_by_name('<path>')`` for the paths of
+:data:`EXTRACTOR_CLASS_PATHS`, and the extractor classes ``TactileExtractor``,
+``CombinedExtractor``. Nothing else can be reached (``get_class_by_name('os.system')`` is
+refused), so a hyperparameter file runs no code. A mapping's ``features_extractor_class`` is a
+name of :data:`agents.sb3_classes.FEATURE_EXTRACTORS` (``tactile``, ``combined``) or one of
+those class paths, its ``activation_fn`` a name of :data:`agents.sb3_classes.ACTIVATIONS`. The
+file's strings are kept as they are in the run's ``config.yml``; they are resolved into objects
+only when the model is built (:func:`algo_kwargs`).
 """
 
 from __future__ import annotations
@@ -28,41 +29,31 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
-import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
-from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from torch import nn
 
-from train.features import FEATURE_EXTRACTORS
+from agents.sb3_classes import ACTIVATIONS, ALGOS, FEATURE_EXTRACTORS
+from agents.tactile_extractor import TactileExtractor
+from tactile_env.objects import expand_object_specs
+from tactile_env.validation import check_choice, check_integer
 
 ENV_ID = "TactileExplore-v0"
-_SHAPE_RANGE = re.compile(r"(?P<family>random|random-test):(?P<first>\d+)-(?P<last>\d+)")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
-#: The algorithms ``--algo`` accepts.
-ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
-
-#: The activations a ``policy_kwargs`` may name: ``activation_fn: tanh`` in a mapping, ``nn.Tanh`` in a string.
-ACTIVATIONS: dict[str, type[nn.Module]] = {
-    "relu": nn.ReLU,
-    "tanh": nn.Tanh,
-    "elu": nn.ELU,
-    "leaky_relu": nn.LeakyReLU,
-    "gelu": nn.GELU,
-    "silu": nn.SiLU,
-    "selu": nn.SELU,
-    "sigmoid": nn.Sigmoid,
-}
+#: The paths of extractors at their home before they moved to agents/ (issue 11), which run
+#: configs and hyperparameter files written before name; kept for one release, with train/features.py.
+LEGACY_EXTRACTOR_CLASS_PATHS: dict[str, type] = {"train.features.TactileExtractor": TactileExtractor}
 
 #: The only classes ``get_class_by_name`` reaches: this project's feature extractors, by dotted path.
 EXTRACTOR_CLASS_PATHS: dict[str, type] = {
-    f"{cls.__module__}.{cls.__qualname__}": cls for cls in FEATURE_EXTRACTORS.values()
+    **{f"{cls.__module__}.{cls.__qualname__}": cls for cls in FEATURE_EXTRACTORS.values()},
+    **LEGACY_EXTRACTOR_CLASS_PATHS,
 }
 
 #: Most env steps between two checkpoints when ``checkpoint_freq`` is left to its default.
@@ -97,20 +88,26 @@ class TrainConfig:
     """Everything a training run depends on; written to ``config.yml`` and read back by ``--resume``.
 
     Attributes:
-        algo: a key of :data:`ALGOS`.
-        objects: training objects, comma-separated env object specs; more than one is drawn
-            uniformly per episode (see :class:`train.envs.ObjectSampler`).
-        max_contacts: contacts per episode.
-        n_envs: parallel envs (SubprocVecEnv when > 1).
-        seed: seed of the model, the envs (env i gets seed + i) and the evaluation.
-        timesteps: total env steps of the run (a resumed run trains up to this total).
-        hyperparams: the env-id section of the hyperparameter file, as written there.
-        config_file: where ``hyperparams`` came from.
-        eval_objects: held-out objects of the evaluation callback; empty for none.
-        eval_freq: env steps between evaluations; 0 for none.
-        checkpoint_freq: env steps between checkpoints; ``None`` (the default) scales it to the
+        algo: A key of :data:`agents.sb3_classes.ALGOS`.
+        objects: Training objects, an object list of :func:`tactile_env.objects.expand_object_specs`
+            (comma-separated specs, ``random:A-B`` ranges); more than one is drawn uniformly per
+            episode (see :class:`train.envs.ObjectSampler`).
+        max_contacts: Contacts per episode.
+        n_envs: Parallel envs (SubprocVecEnv when > 1).
+        seed: Seed of the model, the envs (env i gets seed + i) and the evaluation.
+        timesteps: Total env steps of the run (a resumed run trains up to this total).
+        hyperparams: The env-id section of the hyperparameter file, as written there.
+        config_file: Where ``hyperparams`` came from.
+        eval_objects: Held-out objects of the evaluation callback; empty for none.
+        eval_freq: Env steps between evaluations; 0 for none.
+        checkpoint_freq: Env steps between checkpoints; ``None`` (the default) scales it to the
             run, see :attr:`checkpoint_interval_steps`.
-        torch_threads: threads of torch in the training process.
+        torch_threads: Threads of torch in the training process.
+        env_kwargs: Keyword arguments of every env, besides ``object`` and ``max_contacts``.
+
+    Raises:
+        ValueError: A field out of range, an empty or malformed object list, or a
+            hyperparameter that the algorithm does not take or that train does not support.
     """
 
     algo: str
@@ -128,18 +125,14 @@ class TrainConfig:
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.algo not in ALGOS:
-            raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
-        for name in ("max_contacts", "n_envs", "timesteps", "torch_threads"):
-            check_positive(name, getattr(self, name))
+        check_choice("algo", self.algo, ALGOS)
+        minimums = {"max_contacts": 1, "n_envs": 1, "timesteps": 1, "torch_threads": 1, "seed": 0, "eval_freq": 0}
         if self.checkpoint_freq is not None:
-            check_positive("checkpoint_freq", self.checkpoint_freq)
-        for name in ("seed", "eval_freq"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
-        if not object_specs(self.objects):
-            raise ValueError(f"objects must name at least one object spec, got {self.objects!r}")
+            minimums["checkpoint_freq"] = 1
+        for name, minimum in minimums.items():
+            # As a builtin int: a numpy integer would not write to config.yml.
+            object.__setattr__(self, name, check_integer(name, getattr(self, name), minimum=minimum))
+        expand_object_specs(self.objects)
         unsupported = sorted(set(self.hyperparams) & set(UNSUPPORTED_KEYS))
         if unsupported:
             raise ValueError(f"hyperparameter(s) {', '.join(unsupported)} are not supported by train; drop them")
@@ -190,33 +183,6 @@ class TrainConfig:
         values = {key: value for key, value in data.items() if key in names}
         values["eval_objects"] = tuple(values.get("eval_objects", ()))
         return cls(**values)
-
-
-def check_positive(name: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-
-
-def object_specs(objects: str) -> list[str]:
-    """The comma-separated object specs of ``objects``, stripped, empty entries refused.
-
-    ``random:A-B`` / ``random-test:A-B`` stand for the fixed shapes A to B (inclusive) of the
-    family, ``random:A`` ... ``random:B``: a pool whose ground truths are computed once (a fresh
-    shape per episode, ``random``, costs a ground-truth scan at every reset).
-    """
-    specs: list[str] = []
-    for spec in (entry.strip() for entry in str(objects).split(",")):
-        if not spec:
-            raise ValueError(f"empty entry in the object list {objects!r}")
-        pool = _SHAPE_RANGE.fullmatch(spec)
-        if pool is None:
-            specs.append(spec)
-            continue
-        first, last = int(pool["first"]), int(pool["last"])
-        if last < first:
-            raise ValueError(f"empty shape range {spec!r}: {last} < {first}")
-        specs.extend(f"{pool['family']}:{k}" for k in range(first, last + 1))
-    return specs
 
 
 def algo_parameters(algo: str) -> tuple[str, ...]:
@@ -399,8 +365,7 @@ def resolve(
     "random") and ``max_contacts`` (else 150); the file's ``n_envs`` and ``n_timesteps`` those of
     ``n_envs`` (else 1) and ``timesteps``. ``settings`` are further :class:`TrainConfig` fields.
     """
-    if algo not in ALGOS:
-        raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {algo!r}")
+    check_choice("algo", algo, ALGOS)
     path = Path(config_file) if config_file is not None else default_config_file(algo)
     hyperparams = load_hyperparams(path)
     env_kwargs = dict(hyperparams.get("env_kwargs") or {})

@@ -25,9 +25,12 @@ class ObjectSampler(gym.Wrapper):
     The draw uses a generator of its own, seeded by the seed of the first seeded reset, so that
     the choice is made before the env resets (and draws from its own RNG).
 
-    Arguments:
-        env: a TactileExplore-v0 env.
-        specs: object specs of the env (built-in names, ``random:K``, ``random``, mesh paths...).
+    Args:
+        env: A TactileExplore-v0 env.
+        specs: Object specs of the env (built-in names, ``random:K``, ``random``, mesh paths...).
+
+    Raises:
+        ValueError: ``specs`` is empty.
     """
 
     def __init__(self, env: gym.Env, specs: Sequence[str]) -> None:

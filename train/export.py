@@ -1,9 +1,9 @@
 """``python -m train.export RUN_OR_ZIP [--out NAME.pt]``: a trusted SB3 zip as a weights-only policy file.
 
 The zip is loaded with stable-baselines3, which unpickles it: convert only files you trust.
-What it writes (:mod:`train.policy_file`) runs no code when loaded. The shipped policy::
+What it writes (:mod:`agents.policy_file`) runs no code when loaded. The shipped policy::
 
-    python -m train.export train/policies/ppo_tactile.zip --out train/policies/ppo_tactile.pt
+    python -m train.export agents/policies/ppo_tactile.zip --out agents/policies/ppo_tactile.pt
 """
 
 from __future__ import annotations
@@ -12,8 +12,9 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
+from agents.policy_file import load_sb3_model, save_policy
+from agents.policy_paths import config_path
 from train.checkpoints import FINAL_MODEL
-from train.policy_file import config_path, load_sb3_model, save_policy
 from train.run import FINAL_POLICY
 
 

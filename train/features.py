@@ -1,80 +1,13 @@
-"""Feature extractors for TactileExplore-v0's Dict observation (see :mod:`tactile_env.observation`).
+"""The old home of :class:`agents.tactile_extractor.TactileExtractor`, kept as an alias for one release.
 
-:class:`TactileExtractor` reads the two maps with a small CNN and the contact list with an
-MLP. SB3's policies hand it the observation already preprocessed: the uint8 ``maps`` divided
-by 255 (``normalize_images=True``, the default), the float entries as they are.
-
-Select it in a config with ``features_extractor_class: tactile`` (or ``combined`` for SB3's
-default ``CombinedExtractor``: NatureCNN on the maps, the float entries flattened), see
-:data:`FEATURE_EXTRACTORS`.
+The extractor moved next to the learned agent, which rebuilds it (issue 11). An SB3 zip
+pickles the class path of its extractor, and run configs and hyperparameter files name it, so
+the zips, ``config.yml`` files and YAMLs written before the move say
+``train.features.TactileExtractor``: this re-export keeps them loadable. Remove it after one
+release (0.2), once such files have been re-saved under ``agents.tactile_extractor``
+(the shipped ``agents/policies/ppo_tactile.zip`` and ``ppo_tactile.yml`` included).
 """
 
-from __future__ import annotations
+from agents.tactile_extractor import TactileExtractor
 
-import gymnasium as gym
-import torch as th
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
-from torch import nn
-
-
-class TactileExtractor(BaseFeaturesExtractor):
-    """CNN over ``maps`` + MLP over the contact summary, concatenated.
-
-    The CNN sees the reconstruction and the sampled-cells map, shape (2, N, N) in [0, 1], plus
-    two coordinate channels (x and y of each query cell in [-1, 1], CoordConv) so that it can
-    tell the policy *where* something is, which the action (a waypoint) has to express. A
-    4 x 4 patch convolution and two stride-2 ones take 80 x 80 to 5 x 5 (kept small: a saved
-    model stays near 2 MB and a PPO update cheap on a CPU); a linear layer maps them to ``cnn_dim``.
-    The MLP sees ``contacts * contact_mask`` (the (max_contacts, 3) table, flat) and
-    ``budget_left``.
-
-    Arguments:
-        observation_space: the env's Dict space.
-        cnn_dim: features from the maps.
-        mlp_dim: features from the contact list and the budget.
-    """
-
-    def __init__(self, observation_space: gym.spaces.Dict, cnn_dim: int = 128, mlp_dim: int = 64) -> None:
-        for key in ("maps", "contacts", "contact_mask", "budget_left"):
-            if key not in observation_space.spaces:
-                raise ValueError(f"TactileExtractor needs the TactileExplore-v0 observation; key {key!r} is missing")
-        for name, value in (("cnn_dim", cnn_dim), ("mlp_dim", mlp_dim)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        super().__init__(observation_space, features_dim=cnn_dim + mlp_dim)
-        n_channels, height, width = observation_space["maps"].shape
-        # Index [c, i, j] of the maps is the query point (x_i, y_j): i runs along x, j along y.
-        x, y = th.meshgrid(th.linspace(-1.0, 1.0, height), th.linspace(-1.0, 1.0, width), indexing="ij")
-        self.register_buffer("coords", th.stack([x, y])[None], persistent=False)
-        self.cnn = nn.Sequential(
-            # 4 x 4 patches first: the cheapest way down from 80 x 80 on a CPU (6.5 mm x 5 mm of the workspace each).
-            nn.Conv2d(n_channels + 2, 32, kernel_size=4, stride=4),
-            nn.ReLU(),
-            nn.Conv2d(32, 32, kernel_size=3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(32, 32, kernel_size=3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Flatten(),
-        )
-        with th.no_grad():
-            n_flat = self.cnn(th.zeros(1, n_channels + 2, height, width)).shape[1]
-        self.cnn_head = nn.Sequential(nn.Linear(n_flat, cnn_dim), nn.ReLU())
-        n_summary = observation_space["contacts"].shape[0] + observation_space["budget_left"].shape[0]
-        self.mlp = nn.Sequential(nn.Linear(n_summary, mlp_dim), nn.ReLU(), nn.Linear(mlp_dim, mlp_dim), nn.ReLU())
-
-    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
-        maps = observations["maps"]
-        coords = self.coords.expand(maps.shape[0], -1, -1, -1)
-        image_features = self.cnn_head(self.cnn(th.cat([maps, coords], dim=1)))
-        mask = observations["contact_mask"]
-        # contacts holds (max_contacts, 3) rows flattened; repeat each mask entry over its row.
-        contacts = observations["contacts"] * th.repeat_interleave(mask, 3, dim=1)
-        summary = th.cat([contacts, observations["budget_left"]], dim=1)
-        return th.cat([image_features, self.mlp(summary)], dim=1)
-
-
-#: Names a config may give as ``features_extractor_class``.
-FEATURE_EXTRACTORS: dict[str, type[BaseFeaturesExtractor]] = {
-    "tactile": TactileExtractor,
-    "combined": CombinedExtractor,
-}
+__all__ = ["TactileExtractor"]

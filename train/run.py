@@ -7,7 +7,7 @@
   command line (each ``--resume`` appends its own to ``resumes``, once its checkpoint has loaded);
 - ``model.zip``: the final model (``PPO.load`` / ``SAC.load``), a trusted file for resuming;
 - ``policy.pt`` and ``policy.json``: the final policy in the format that runs no code when
-  loaded (:mod:`train.policy_file`), what :class:`agents.learned.LearnedAgent` should load;
+  loaded (:mod:`agents.policy_file`), what :class:`agents.learned.LearnedAgent` should load;
 - ``checkpoints/model_<steps>_steps.zip``: periodic checkpoints, one at the end, and one when
   SIGINT or SIGTERM stops the run; ``--resume`` continues the newest readable one;
 - ``evaluations.npz`` / ``evaluations.csv``: the held-out curve (:class:`~train.callbacks.HeldOutEvalCallback`);
@@ -29,7 +29,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 import tactile_env
+from agents.policy_file import save_policy
 from tactile_env.disk_cache import write_atomically
+from tactile_env.objects import expand_object_specs
 from train.callbacks import HeldOutEvalCallback, StopOnSignal
 from train.checkpoints import (
     FINAL_MODEL,
@@ -41,9 +43,8 @@ from train.checkpoints import (
     resume_candidates,
     save_model,
 )
-from train.config import TrainConfig, algo_kwargs, object_specs
+from train.config import TrainConfig, algo_kwargs
 from train.envs import make_vec_env
-from train.policy_file import save_policy
 
 #: The weights-only policy written beside model.zip.
 FINAL_POLICY = "policy.pt"
@@ -139,7 +140,11 @@ def train(
 
     with StopOnSignal(verbose) as stop:
         env = make_vec_env(
-            object_specs(config.objects), config.make_env_kwargs(), config.n_envs, out_dir / "monitor", append=resume
+            expand_object_specs(config.objects),
+            config.make_env_kwargs(),
+            config.n_envs,
+            out_dir / "monitor",
+            append=resume,
         )
         try:
             if resume:

@@ -3,7 +3,7 @@
 # policy_kwargs is a string as rl-zoo3 wants it; get_class_by_name is in scope in both tools.
 # `python -m train` also takes a mapping here, e.g.
 #   policy_kwargs: {features_extractor_class: tactile, net_arch: {pi: [64], vf: [64]}}
-# with features_extractor_class: tactile (train.features.TactileExtractor) or combined (SB3's CombinedExtractor).
+# with features_extractor_class: tactile (agents.tactile_extractor.TactileExtractor) or combined (SB3's CombinedExtractor).
 TactileExplore-v0:
   policy: MultiInputPolicy
   n_timesteps: 100000
@@ -16,7 +16,7 @@ TactileExplore-v0:
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: "dict(features_extractor_class=get_class_by_name('train.features.TactileExtractor'), net_arch=dict(pi=[64], vf=[64]), log_std_init=-0.5)"
+  policy_kwargs: "dict(features_extractor_class=get_class_by_name('agents.tactile_extractor.TactileExtractor'), net_arch=dict(pi=[64], vf=[64]), log_std_init=-0.5)"
   env_kwargs:
     object: random
     max_contacts: 150

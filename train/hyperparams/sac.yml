@@ -13,7 +13,7 @@ TactileExplore-v0:
   tau: 0.005
   train_freq: 1
   gradient_steps: 1
-  policy_kwargs: "dict(features_extractor_class=get_class_by_name('train.features.TactileExtractor'), net_arch=[64, 64])"
+  policy_kwargs: "dict(features_extractor_class=get_class_by_name('agents.tactile_extractor.TactileExtractor'), net_arch=[64, 64])"
   env_kwargs:
     object: random
     max_contacts: 150

@@ -8,7 +8,7 @@ A stable-baselines3 ``.zip`` stores the spaces, schedules and classes of a model
   containers and refuses anything else;
 - ``NAME.json``: the algorithm, the observation and action spaces (Box bounds, shapes,
   dtypes), the policy's constructor arguments with classes given by name
-  (:data:`train.config.ACTIVATIONS`, :data:`train.features.FEATURE_EXTRACTORS`),
+  (:data:`agents.sb3_classes.ACTIVATIONS`, :data:`agents.sb3_classes.FEATURE_EXTRACTORS`),
   ``max_contacts``, the env steps trained, the versions that wrote it and the SHA-256 of
   ``NAME.pt``.
 
@@ -16,7 +16,13 @@ A stable-baselines3 ``.zip`` stores the spaces, schedules and classes of a model
 rebuilt from allowlisted parts only, and the weights must match it in names, shapes and
 dtypes and be finite. The policy decides exactly as the model it was exported from (same
 modules, same weights, SB3's own ``predict``). It is for acting only: resuming training needs
-the SB3 zip (optimizer state, schedules).
+the SB3 zip (optimizer state, schedules). :func:`save_policy` writes the pair
+(``python -m train`` and ``python -m train.export`` call it).
+
+SB3 zips themselves are read by :func:`load_sb3_model`, for trusted files only.
+
+Needs the optional ``train`` extra (torch, stable-baselines3): :mod:`agents` does not import
+this module; :class:`agents.learned.LearnedAgent` does, when it loads a policy.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ import inspect
 import io
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,19 +43,15 @@ import stable_baselines3
 import torch as th
 import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.policies import BasePolicy, MultiInputActorCriticPolicy
-from stable_baselines3.sac.policies import MultiInputPolicy as SACMultiInputPolicy
+from stable_baselines3.common.policies import BasePolicy
 
 import tactile_env
+from agents.policy_paths import config_path, run_config_files
+from agents.sb3_classes import ACTIVATIONS, ALGOS, FEATURE_EXTRACTORS, POLICY_CLASSES
 from tactile_env.disk_cache import write_atomically
-from train.config import ACTIVATIONS, ALGOS
-from train.features import FEATURE_EXTRACTORS
 
 FORMAT = "tactile-explore-policy"
 FORMAT_VERSION = 1
-
-#: The policy class of each algorithm (the ``MultiInputPolicy`` of the Dict observation).
-POLICY_CLASSES: dict[str, type[BasePolicy]] = {"ppo": MultiInputActorCriticPolicy, "sac": SACMultiInputPolicy}
 
 #: Constructor arguments not written: the spaces have their own entries, and the learning rate
 #: and optimizer only matter for training.
@@ -64,13 +66,15 @@ _CLASS_ARGUMENTS: dict[str, Mapping[str, type]] = {
 _DTYPES = ("uint8", "float32", "float64")
 
 
-def config_path(weights_path: str | Path) -> Path:
-    """The JSON that belongs to ``NAME.pt``: ``NAME.json``."""
-    return Path(weights_path).with_suffix(".json")
-
-
 def policy_arguments(algo: str) -> tuple[str, ...]:
-    """The constructor arguments of the algorithm's policy that a policy file may give."""
+    """The constructor arguments of the algorithm's policy that a policy file may give.
+
+    Args:
+        algo: A key of :data:`agents.sb3_classes.POLICY_CLASSES`.
+
+    Returns:
+        The names of the arguments, in the constructor's order.
+    """
     parameters = inspect.signature(POLICY_CLASSES[algo].__init__).parameters
     return tuple(name for name in parameters if name not in _NOT_WRITTEN)
 
@@ -80,9 +84,9 @@ class LoadedPolicy:
     """A policy read by :func:`load_policy`.
 
     Attributes:
-        policy: the SB3 policy, on the CPU, in evaluation mode; ``policy.predict`` acts.
+        policy: The SB3 policy, on the CPU, in evaluation mode; ``policy.predict`` acts.
         algo: "ppo" or "sac".
-        spec: the file's JSON content.
+        spec: The file's JSON content.
     """
 
     policy: BasePolicy
@@ -94,12 +98,24 @@ class LoadedPolicy:
 
 
 def save_policy(model: BaseAlgorithm, path: str | Path) -> Path:
-    """Write the policy of ``model`` to ``path`` (``NAME.pt``) and ``NAME.json``; return ``path``.
+    """Write the policy of ``model`` to ``path`` (``NAME.pt``) and ``NAME.json``.
 
     Each file goes through a temporary file of its own and a rename
     (:func:`tactile_env.disk_cache.write_atomically`). The pair is read back
     and compared with the model's weights before this returns, so a file that would not load
     is never left behind silently.
+
+    Args:
+        model: A PPO or SAC model whose policy is the algorithm's ``MultiInputPolicy``.
+        path: ``NAME.pt`` (or ``NAME.json``); the other file of the pair goes beside it.
+
+    Returns:
+        The path of ``NAME.pt``.
+
+    Raises:
+        TypeError: ``model`` is not of an algorithm of :data:`agents.sb3_classes.ALGOS`.
+        ValueError: Its policy is of another class, or holds an argument a policy file cannot hold.
+        RuntimeError: The files written do not read back as the model's policy.
     """
     path = _weights_path(path)
     algo = next((name for name, cls in ALGOS.items() if isinstance(model, cls)), None)
@@ -193,11 +209,17 @@ def _max_contacts(space: gym.Space) -> int | None:
 
 
 def load_policy(path: str | Path) -> LoadedPolicy:
-    """The policy of ``NAME.pt`` and ``NAME.json`` (``path`` names either); no code of the files runs.
+    """The policy of ``NAME.pt`` and ``NAME.json``; no code of the files runs.
+
+    Args:
+        path: ``NAME.pt`` or ``NAME.json``.
+
+    Returns:
+        The policy, its algorithm and the JSON description.
 
     Raises:
-        FileNotFoundError: a file of the pair is missing.
-        ValueError: the JSON or the weights are damaged, inconsistent or name anything outside
+        FileNotFoundError: A file of the pair is missing.
+        ValueError: The JSON or the weights are damaged, inconsistent or name anything outside
             the allowlists; the message names the file.
     """
     weights_file = _weights_path(path)
@@ -298,7 +320,7 @@ def _read_spec(spec: Any, where: Path) -> tuple[str, gym.spaces.Dict, gym.spaces
     return algo, observation_space, action_space, kwargs
 
 
-def _space_from_json(data: Any, name: str, fail: Any) -> gym.Space:
+def _space_from_json(data: Any, name: str, fail: Callable[[str], ValueError]) -> gym.Space:
     if not isinstance(data, dict):
         raise fail(f"{name} must be an object")
     if data.get("type") == "Dict":
@@ -350,13 +372,17 @@ def _check_weights(weights: Any, expected: Mapping[str, th.Tensor], where: Path)
 
 
 def run_algo(path: str | Path) -> str | None:
-    """The ``algo`` of the run config that belongs to the model at ``path``, if there is one.
+    """The ``algo`` of the run config that belongs to the SB3 zip at ``path``, if there is one.
 
-    Looked up as ``<name>.yml`` beside ``<name>.zip``, ``config.yml`` beside it (a run's
-    ``model.zip``) or one folder above (a checkpoint).
+    Args:
+        path: The zip; its run config is the first of
+            :func:`agents.policy_paths.run_config_files` that names an algorithm of
+            :data:`agents.sb3_classes.ALGOS`.
+
+    Returns:
+        "ppo", "sac", or None without such a config.
     """
-    path = Path(path)
-    for candidate in (path.with_suffix(".yml"), path.parent / "config.yml", path.parent.parent / "config.yml"):
+    for candidate in run_config_files(path):
         if candidate.is_file():
             with candidate.open() as stream:
                 config = yaml.safe_load(stream)
@@ -370,6 +396,16 @@ def load_sb3_model(path: str | Path) -> tuple[BaseAlgorithm, str]:
 
     Loading an SB3 zip unpickles Python objects, which can run any code: load only files you
     trust, and convert them once with ``python -m train.export``.
+
+    Args:
+        path: The zip.
+
+    Returns:
+        The model, on the CPU, and its algorithm's name.
+
+    Raises:
+        FileNotFoundError: There is no file at ``path``.
+        ValueError: No algorithm tried loads it.
     """
     path = Path(path)
     if not path.is_file():
