@@ -15,11 +15,11 @@ from tqdm import tqdm
 from agents import AgentSpec, parse_agent_specs
 from tactile_bench.env_kwargs import parse_env_kwargs
 from tactile_bench.plots import plot_contact_locations, plot_rmse_curves
-from tactile_bench.runner import Outcome, RunSpec, merge_results, plan, run_benchmark, run_file_problem
+from tactile_bench.runner import Outcome, RunSpec, merge_results, plan, run_benchmark, run_file_problem, scan_kwargs
 from tactile_bench.summary import load_curves, markdown_table, write_summary
 from tactile_bench.video import run_and_show
 from tactile_env.env import TactileExploreEnv
-from tactile_env.ground_truth import cache_info, clear_cache
+from tactile_env.ground_truth import cache_info, clear_cache, scan_object_spec
 from tactile_env.objects import expand_object_specs, make_object
 from tactile_env.validation import integer_argument
 from tactile_env.workspace import Workspace
@@ -177,8 +177,9 @@ def benchmark(
     print()
     print(markdown_table(summary))
     plot_rmse_curves(curves, out / "rmse_curves.png")
+    height_maps_m = _height_maps(curves.objects, env_kwargs, workspace)
     extent_m = (workspace.size_x_m, workspace.size_y_m)
-    plot_contact_locations(curves, _height_maps(curves.objects, env_kwargs), extent_m, out / "contact_locations.png")
+    plot_contact_locations(curves, height_maps_m, extent_m, out / "contact_locations.png")
     print(f"results: {out}/results.csv; summary: {out}/summary.md, {out}/summary.json")
     print(f"plots: {out}/rmse_curves.png (paper Fig. 7), {out}/contact_locations.png (paper Fig. 8)")
     return 1 if failures else 0
@@ -254,24 +255,22 @@ def _checked_reference(reference: str | None, agents: Sequence[str]) -> str | No
     return reference
 
 
-def _height_maps(objects: Sequence[str], env_kwargs: Mapping[str, Any]) -> dict[str, np.ndarray]:
-    """Each object's benchmark surface, (N, N) [m], for the background of Fig. 8 (scanned as the runs' was).
+def _height_maps(objects: Sequence[str], env_kwargs: Mapping[str, Any], workspace: Workspace) -> dict[str, np.ndarray]:
+    """Each object's benchmark surface, (N, N) [m], for the background of Fig. 8.
+
+    Scanned as an env with the runs' arguments scans it after ``reset(seed=0)`` (from the disk
+    cache, as a rule, where the runs left it), without building that env.
 
     Args:
         objects: the object specs.
         env_kwargs: the runs' env arguments.
+        workspace: the runs' workspace, whose N x N query grid the surfaces lie on.
 
     Returns:
         The surfaces by object spec, x along the first axis.
     """
-    maps = {}
-    for obj in objects:
-        env = TactileExploreEnv(object=obj, max_contacts=1, **env_kwargs)
-        env.reset(seed=0)
-        n = env.workspace.query_grid_n
-        maps[obj] = env.truth.surface_m.reshape(n, n)
-        env.close()
-    return maps
+    n = workspace.query_grid_n
+    return {obj: scan_object_spec(obj, seed=0, **scan_kwargs(env_kwargs)).surface_m.reshape(n, n) for obj in objects}
 
 
 def _benchmark_command(args: argparse.Namespace) -> int:

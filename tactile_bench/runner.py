@@ -35,7 +35,7 @@ import uuid
 import warnings
 import xml.etree.ElementTree as ET
 import zlib
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -45,9 +45,9 @@ from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 
 from agents import AgentSpec
-from agents.learned import SHIPPED_POLICY
+from agents.learned import policy_files
 from tactile_env.env import TactileExploreEnv
-from tactile_env.ground_truth import GROUND_TRUTH_VERSION
+from tactile_env.ground_truth import GROUND_TRUTH_VERSION, SCAN_KWARGS, scan_object_spec
 from tactile_env.objects import MESH_SUFFIXES
 
 try:
@@ -217,27 +217,18 @@ def object_files(object_spec: str) -> list[Path]:
 def agent_files(agent_spec: str) -> list[Path]:
     """The files an agent spec makes the agent read.
 
-    The lookups mirror agents/learned.py and train/policy_file.py (``run_algo``), which this
-    module does not import (they need torch): keep them in step.
-
     Args:
         agent_spec: ``name`` or ``name:ARG``.
 
     Returns:
-        For ``learned:PATH`` the policy's files (``NAME.pt`` and ``NAME.json`` for a weights-only
-        policy; an SB3 zip and every config the agent may read its algorithm from); none for the
-        other agents.
+        For ``learned`` (``learned:PATH``) the policy's files, :func:`agents.learned.policy_files`;
+        none for the other agents.
 
     Raises:
         ValueError: an unknown agent or preset.
     """
     spec = AgentSpec.parse(agent_spec)
-    if spec.name != "learned":
-        return []
-    model = Path(spec.argument) if spec.argument is not None else SHIPPED_POLICY
-    if model.suffix in (".pt", ".json"):
-        return [model.with_suffix(".pt"), model.with_suffix(".json")]
-    return [model, model.with_suffix(".yml"), model.parent / "config.yml", model.parent.parent / "config.yml"]
+    return policy_files(spec.argument) if spec.name == "learned" else []
 
 
 def _content_hashes(paths: Sequence[Path]) -> tuple[tuple[str, str], ...]:
@@ -556,27 +547,36 @@ def _checked(outcome: Outcome) -> Outcome:
     return outcome
 
 
+def scan_kwargs(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The env arguments the benchmark scan depends on (:data:`tactile_env.ground_truth.SCAN_KWARGS`).
+
+    Args:
+        env_kwargs: a run's env arguments.
+
+    Returns:
+        Those of them that :func:`tactile_env.ground_truth.scan_object_spec` takes.
+    """
+    return {key: value for key, value in env_kwargs.items() if key in SCAN_KWARGS}
+
+
 def _prepare_ground_truths(specs: Sequence[RunSpec]) -> None:
     """Scan each object once here, so parallel workers read its ground truth from the disk cache
     instead of all scanning the same object at the same time. Errors are left to the runs.
+
+    A run with a random pose is not scanned here: each of its seeds poses the object anew.
 
     Args:
         specs: the runs about to start.
     """
     seen = set()
     for spec in specs:
-        key = (spec.object, tuple(sorted(spec.env_kwargs.items())))
-        if key in seen or spec.env_kwargs.get("random_pose"):
+        scan = scan_kwargs(spec.env_kwargs)
+        key = (spec.object, tuple(sorted(scan.items())))
+        if key in seen or scan.get("random_pose"):
             continue
         seen.add(key)
-        try:
-            env = TactileExploreEnv(object=spec.object, max_contacts=1, **spec.env_kwargs)
-        except Exception:  # the run itself reports the error
-            continue
-        try:
-            env.reset(seed=spec.seed)
-        finally:
-            env.close()
+        with contextlib.suppress(Exception):  # the run itself reports the error
+            scan_object_spec(spec.object, seed=spec.seed, **scan)
 
 
 def merge_results(specs: Sequence[RunSpec], out: Path) -> Path:

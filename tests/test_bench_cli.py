@@ -1,0 +1,88 @@
+"""The ``tactile-explore`` command's plumbing: one grammar for agents and objects, the typed
+benchmark function behind the command and the demo, the env's workspace, the figure setup."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from PIL import Image
+
+from tactile_bench import cli, runner
+from tactile_bench.figure_style import SAVE_DPI, new_figure, save_figure
+from tactile_env.env import TactileExploreEnv
+from tactile_env.workspace import Workspace
+
+
+def test_agent_specs_follow_the_registry_grammar() -> None:
+    assert cli.parse_agents(" gpc:authors_code , random") == ["gpc:authors_code", "random"]
+    for bad, message in (("gpx", "unknown agent 'gpx'"), ("gpc:nope", "unknown preset"), ("random,,gpr", "comma")):
+        with pytest.raises(SystemExit, match=message):
+            cli.parse_agents(bad)
+
+
+def test_object_lists_expand_ranges_and_refuse_families() -> None:
+    assert cli.parse_objects("arch,random:1-3") == ["arch", "random:1", "random:2", "random:3"]
+    for family in ("random", "random-test"):
+        with pytest.raises(SystemExit, match=f"--objects: .*{family}:SEED"):
+            cli.parse_objects(family)
+
+
+def test_the_run_command_refuses_a_bad_agent_before_any_env(monkeypatch) -> None:
+    monkeypatch.setattr(cli, "run_and_show", lambda *args: pytest.fail("an episode ran"))
+    with pytest.raises(SystemExit, match="unknown preset"):
+        cli.main(["run", "--agent", "gpc:nope"])
+
+
+@pytest.mark.parametrize("option", ["--runs", "--contacts", "--jobs"])
+def test_counts_below_one_are_usage_errors(option: str, capsys) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        cli.main(["benchmark", option, "0"])
+    assert stopped.value.code == 2
+    assert "must be a positive integer" in capsys.readouterr().err
+
+
+def test_the_demo_and_the_command_call_one_typed_benchmark(monkeypatch, tmp_path: Path) -> None:
+    calls = []
+    monkeypatch.setattr(cli, "benchmark", lambda objects, agents, **options: calls.append((objects, agents, options)))
+    cli.main(["demo", "--out", str(tmp_path / "demo")])
+    cli.main(["benchmark", "--objects", "arch", "--agents", "grid", "--out", str(tmp_path / "b"),
+              "--env-kwargs", "contact_noise_m=0.001", "--reference", "none"])  # fmt: skip
+    (demo_objects, demo_agents, demo), (objects, agents, command) = calls
+    assert (demo_objects, demo_agents) == (["arch", "block"], ["random", "gpr", "gpc"])
+    assert demo == {"out": tmp_path / "demo", "runs": 3, "contacts": 100, "jobs": 2}
+    assert (objects, agents) == (["arch"], ["grid"])
+    assert command == {
+        "out": tmp_path / "b", "runs": 10, "contacts": 150, "jobs": 2, "seed": 0, "backend": "joblib",
+        "address": None, "target_rmse_mm": 3.0, "env_kwargs": {"contact_noise_m": 0.001}, "reference": "none",
+    }  # fmt: skip
+
+
+def test_the_benchmark_workspace_is_the_envs() -> None:
+    smaller = Workspace(size_x_m=0.1, size_y_m=0.08, query_grid_n=20)
+    for env_kwargs in ({}, {"workspace": smaller}):
+        env = TactileExploreEnv(object="arch", max_contacts=1, **env_kwargs)
+        try:
+            assert cli._env_workspace(env_kwargs) == env.workspace
+        finally:
+            env.close()
+
+
+def test_only_the_scan_arguments_reach_the_scan() -> None:
+    env_kwargs = {"contact_noise_m": 0.001, "random_pose": True, "contact_report": "fingertip", "taxel_noise": 0.1}
+    assert runner.scan_kwargs(env_kwargs) == {"random_pose": True, "contact_report": "fingertip"}
+
+
+def test_agent_files_are_the_learned_agents_only() -> None:
+    assert runner.agent_files("gpc:authors_code") == []
+    with pytest.raises(ValueError, match="unknown agent"):
+        runner.agent_files("gpx")
+
+
+def test_figures_are_drawn_by_agg_and_saved_at_one_resolution(tmp_path: Path) -> None:
+    figure = new_figure(figsize=(2, 1))  # [in]
+    figure.subplots().plot([0, 1], [1, 0])
+    assert isinstance(figure.canvas, FigureCanvasAgg)
+    with Image.open(save_figure(figure, tmp_path / "line.png")) as image:
+        assert image.size == (2 * SAVE_DPI, 1 * SAVE_DPI)
