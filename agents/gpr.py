@@ -23,7 +23,7 @@ from agents.gp import (
     signal_variance_m2,
     squared_loss,
 )
-from tactile_env.reconstruction import padding_points
+from tactile_env.surface_estimate import table_prior_xy_m
 from tactile_env.workspace import Workspace
 
 #: Table-height prior sites per side of the border rectangle given to the GPs: 19 per side, 76 in
@@ -70,7 +70,7 @@ class GPAgentBase(Agent):
         border_prior: add table-height (z = 0) sites on the rectangle 5 mm outside the workspace
             to the GPs' training data (default True). The env's reconstruction is padded with
             table-height sites on that same rectangle
-            (:func:`tactile_env.reconstruction.padding_points`, the one definition), so without
+            (:func:`tactile_env.surface_estimate.table_prior_xy_m`, the one definition), so without
             them the GPs know less than the reconstruction: their variance is largest on the
             border, which the reconstruction already takes for table, and GP regression then
             spends about half of its contacts there. The authors' code does the same:
@@ -119,9 +119,7 @@ class GPAgentBase(Agent):
         """
         if not self.border_prior:
             return contacts_m[:, :2], contacts_m[:, 2:], 0
-        prior_xy_m = padding_points(
-            self.workspace.low_xy_m, self.workspace.high_xy_m, per_side=self.border_prior_sites_per_side
-        )
+        prior_xy_m = table_prior_xy_m(self.workspace, per_side=self.border_prior_sites_per_side)
         x_m = np.vstack([prior_xy_m, contacts_m[:, :2]])
         z_m = np.vstack([np.zeros((len(prior_xy_m), 1)), contacts_m[:, 2:]])
         return x_m, z_m, len(prior_xy_m)

@@ -8,7 +8,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from agents.base import Agent, check_integer
-from tactile_env.reconstruction import IncrementalNaturalNeighbour, padding_points, rmse_mm
+from tactile_env.surface_estimate import SurfaceEstimate
 from tactile_env.workspace import scan_grid_xy_m
 
 
@@ -44,37 +44,30 @@ class OracleAgent(Agent):
 
     def reset(self) -> None:
         super().reset()
-        padding = padding_points(self.workspace.low_xy_m, self.workspace.high_xy_m)
-        self.surface_ = IncrementalNaturalNeighbour(self.workspace.query_xy_m, padding, np.zeros(len(padding)))
+        self.surface_ = SurfaceEstimate(self.workspace)
         self.n_seen_ = 0
 
     def _next_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         if not hasattr(self, "surface_") or len(contacts_m) < self.n_seen_:
             self.reset()
-        for contact in contacts_m[self.n_seen_ :]:
-            self.surface_.add(contact[:2], contact[2])
-        self.n_seen_ = len(contacts_m)
         truth = self.env.unwrapped.truth
+        self.surface_.benchmark_m = truth.surface_m
+        for contact in contacts_m[self.n_seen_ :]:
+            self.surface_.add(contact)
+        self.n_seen_ = len(contacts_m)
         nodes_m = scan_grid_xy_m(self.workspace, truth.spacing_m)
         scan_contacts_m = truth.grid_contacts_m
         # Rank the nodes by the misfit at the query point nearest to the contact each would add.
         n = self.workspace.query_grid_n
         cell = np.rint(scan_contacts_m[:, :2] / self.workspace.high_xy_m * (n - 1)).astype(int)
         np.clip(cell, 0, n - 1, out=cell)
-        misfit = np.abs(self.surface_.values[cell[:, 0] * n + cell[:, 1]] - scan_contacts_m[:, 2])
+        misfit = np.abs(self.surface_.values_m[cell[:, 0] * n + cell[:, 1]] - scan_contacts_m[:, 2])
         if len(contacts_m):
             # A node whose contact is already in the cloud cannot help (observations hold float32).
             distance, _ = cKDTree(contacts_m[:, :2]).query(scan_contacts_m[:, :2])
             misfit[distance < 1e-5] = -np.inf
         candidates = np.argsort(-misfit, kind="stable")[: self.n_candidates]
-        before = rmse_mm(self.surface_.values, truth.surface_m)
-        gains = np.array(
-            [
-                before
-                - rmse_mm(self.surface_.values_with(scan_contacts_m[c, :2], scan_contacts_m[c, 2]), truth.surface_m)
-                for c in candidates
-            ]
-        )
+        gains = self.surface_.rmse_mm - self.surface_.rmse_if_added_mm(scan_contacts_m[candidates])
         gain_map = np.zeros(n * n)
         gain_map[cell[candidates, 0] * n + cell[candidates, 1]] = gains
         self.last_maps_ = {"gain_mm": gain_map.reshape(n, n)}

@@ -11,7 +11,8 @@ import time
 import numpy as np
 
 from tactile_env.env import TactileExploreEnv
-from tactile_env.reconstruction import natural_neighbour, padding_points, rmse_mm
+from tactile_env.reconstruction import rmse_mm
+from tactile_env.surface_estimate import reconstruct_m
 
 CHECKPOINTS = (10, 50, 150)
 
@@ -23,30 +24,31 @@ def _timed(function, *args):
 
 
 def step_breakdown(object_name: str, episodes: int) -> dict[str, dict[int, list[float]]]:
-    """Per checkpoint: times [ms] of tap, incremental reconstruction, RMSE, whole env.step, full recomputation."""
-    parts = ("tap", "reconstruction", "rmse", "step", "full_recompute")
+    """Per checkpoint: times [ms] of tap, estimate update, RMSE alone, whole env.step, full recomputation.
+
+    The estimate update (``SurfaceEstimate.add``) is the incremental reconstruction and the RMSE
+    after it; the RMSE alone is timed beside it, so the reconstruction's share is the difference.
+    """
+    parts = ("tap", "estimate", "rmse", "step", "full_recompute")
     times = {part: {n: [] for n in CHECKPOINTS} for part in parts}
     env = TactileExploreEnv(object=object_name, max_contacts=max(CHECKPOINTS))
     workspace = env.workspace
-    padding = padding_points(workspace.low_xy_m, workspace.high_xy_m)
     for episode in range(episodes):
         actions = np.random.default_rng(episode).uniform(-1, 1, size=(max(CHECKPOINTS), 2)).astype(np.float32)
         # The parts, called as env.step calls them, on one episode ...
         env.reset(seed=episode)
-        finger, surface, truth = env._finger, env._surface, env.truth.surface_m
+        finger, estimate, truth = env._finger, env._estimate, env.truth.surface_m
         contacts = []
         for k, action in enumerate(actions, start=1):
             result, tap_ms = _timed(finger.tap, workspace.action_to_xy_m(action))
-            _, reconstruction_ms = _timed(surface.add, result.contact_m[:2], result.contact_m[2])
-            _, rmse_ms = _timed(rmse_mm, surface.values, truth)
+            _, estimate_ms = _timed(estimate.add, result.contact_m)
+            _, rmse_ms = _timed(rmse_mm, estimate.values_m, truth)
             contacts.append(result.contact_m)
             if k in CHECKPOINTS:
                 times["tap"][k].append(tap_ms)
-                times["reconstruction"][k].append(reconstruction_ms)
+                times["estimate"][k].append(estimate_ms)
                 times["rmse"][k].append(rmse_ms)
-                sites = np.vstack([padding, np.array(contacts)[:, :2]])
-                values = np.concatenate([np.zeros(len(padding)), np.array(contacts)[:, 2]])
-                _, full_ms = _timed(natural_neighbour, sites, values, workspace.query_xy_m)
+                _, full_ms = _timed(reconstruct_m, workspace, np.array(contacts))
                 times["full_recompute"][k].append(full_ms)
         # ... and the whole step, on the same episode again.
         env.reset(seed=episode)
@@ -102,12 +104,12 @@ def main() -> None:
     print(f"reset to another object (both ground truths cached): median {np.median(switching):.1f} ms")
     times = step_breakdown(args.object, args.episodes)
     print(f"\nmedian step time [ms] over {args.episodes} episodes of random waypoints")
-    header = "contacts  step   tap  reconstruction  rmse  | full recomputation"
+    header = "contacts  step   tap  estimate (reconstruction + rmse)  rmse  | full recomputation"
     print(header)
     for n in CHECKPOINTS:
         row = {part: np.median(values[n]) for part, values in times.items()}
         print(
-            f"{n:8d}  {row['step']:5.2f}  {row['tap']:4.2f}  {row['reconstruction']:14.2f}  {row['rmse']:4.2f}"
+            f"{n:8d}  {row['step']:5.2f}  {row['tap']:4.2f}  {row['estimate']:31.2f}  {row['rmse']:4.2f}"
             f"  | {row['full_recompute']:6.2f}"
         )
 

@@ -14,8 +14,8 @@ from tactile_env.ground_truth import GroundTruth, check_scan_arguments, ground_t
 from tactile_env.object_source import ObjectSource
 from tactile_env.objects import ObjectMesh
 from tactile_env.observation import encode_contacts, observation_space
-from tactile_env.reconstruction import IncrementalNaturalNeighbour, padding_points, rmse_mm
 from tactile_env.sim import Simulation, display_problem
+from tactile_env.surface_estimate import SurfaceEstimate
 from tactile_env.validation import check_choice, check_integer, check_number
 from tactile_env.workspace import Workspace
 
@@ -184,8 +184,7 @@ class TactileExploreEnv(gym.Env, EzPickle):
             self.workspace, gui=render_mode == "human", visuals=render_mode is not None
         )
         self._finger = Finger(self._simulation, self.workspace, self.finger_config)
-        padding = padding_points(self.workspace.low_xy_m, self.workspace.high_xy_m)
-        self._surface = IncrementalNaturalNeighbour(self.workspace.query_xy_m, padding, np.zeros(len(padding)))
+        self._estimate = SurfaceEstimate(self.workspace)
         self._scene_key: str | None = None
         self.mesh: ObjectMesh | None = None
         self.truth: GroundTruth | None = None
@@ -224,18 +223,18 @@ class TactileExploreEnv(gym.Env, EzPickle):
             self._scene_key = mesh.cache_key()
         self.mesh = mesh
         self._finger.reset_hand()
-        self._surface.reset()
+        self._estimate.reset()
+        self._estimate.benchmark_m = self.truth.surface_m
         self._contacts_m = np.zeros((0, 3))
         self._on_object = np.zeros(0, dtype=bool)
         self._sampled = np.zeros(self.workspace.query_grid_n**2, dtype=bool)
         self._total_robot_time_s = 0.0
         self._total_taps = 0
-        self._rmse_mm = rmse_mm(self._surface.values, self.truth.surface_m)
-        self._start_rmse_mm = self._rmse_mm
+        self._start_rmse_mm = self._estimate.rmse_mm
         self._simulation.clear_contacts()
         self._has_reset = True
         info = {
-            "rmse": self._rmse_mm,
+            "rmse": self._estimate.rmse_mm,
             "start_rmse": self._start_rmse_mm,
             "object": mesh.name,
             "n_contacts": 0,
@@ -258,10 +257,8 @@ class TactileExploreEnv(gym.Env, EzPickle):
         result = self._finger.tap(waypoint_m)
         contact_m, taxels = self._observe(result)
 
-        rmse_before_mm = self._rmse_mm
-        self._surface.add(contact_m[:2], contact_m[2])
-        self._rmse_mm = rmse_mm(self._surface.values, self.truth.surface_m)
-        reward = rmse_before_mm - self._rmse_mm
+        rmse_before_mm = self._estimate.rmse_mm
+        reward = self._estimate.add(contact_m)
 
         self._contacts_m = np.vstack([self._contacts_m, contact_m])
         self._on_object = np.append(self._on_object, result.on_object)
@@ -270,7 +267,7 @@ class TactileExploreEnv(gym.Env, EzPickle):
         self._total_taps += result.taps
         truncated = len(self._contacts_m) >= self.max_contacts
         info = {
-            "rmse": self._rmse_mm,
+            "rmse": self._estimate.rmse_mm,
             "rmse_before": rmse_before_mm,
             "start_rmse": self._start_rmse_mm,
             "contact": contact_m.copy(),
@@ -320,12 +317,12 @@ class TactileExploreEnv(gym.Env, EzPickle):
     @property
     def reconstruction_m(self) -> np.ndarray:
         """The current reconstruction on the query grid, shape (N * N,) [m]."""
-        return self._surface.values.copy()
+        return self._estimate.values_m.copy()
 
     @property
     def rmse(self) -> float:
         """The current RMSE against the benchmark surface [mm]."""
-        return self._rmse_mm
+        return self._estimate.rmse_mm
 
     # -- internals ---------------------------------------------------------------------------
 
@@ -359,7 +356,7 @@ class TactileExploreEnv(gym.Env, EzPickle):
     def _observation(self) -> dict[str, np.ndarray]:
         contacts, mask = encode_contacts(self._contacts_m, self.workspace, self.max_contacts)
         n = self.workspace.query_grid_n
-        height = np.clip(self._surface.values / self.workspace.height_m, 0.0, 1.0)
+        height = np.clip(self._estimate.values_m / self.workspace.height_m, 0.0, 1.0)
         maps = np.empty((2, n, n), dtype=np.uint8)
         maps[0] = np.rint(255.0 * height).reshape(n, n).astype(np.uint8)
         maps[1] = np.where(self._sampled, 255, 0).reshape(n, n).astype(np.uint8)

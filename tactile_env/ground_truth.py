@@ -56,8 +56,8 @@ from tactile_env import disk_cache
 from tactile_env.disk_cache import default_cache_dir
 from tactile_env.finger import CONTACT_REPORTS, Finger, FingerConfig
 from tactile_env.object_source import ObjectSource
-from tactile_env.reconstruction import natural_neighbour, padding_points
 from tactile_env.sim import Simulation
+from tactile_env.surface_estimate import reconstruct_m
 from tactile_env.validation import check_choice, check_integer, check_number
 from tactile_env.workspace import Workspace, scan_grid_xy_m
 
@@ -318,10 +318,7 @@ def compute_ground_truth(finger: Finger, spacing_m: float, contact_report: str =
     finger.reset_hand()
     contacts = np.array([r.reported_m(contact_report) for r in results])
     on_object = np.array([r.on_object for r in results])
-    padding = padding_points(workspace.low_xy_m, workspace.high_xy_m)
-    sites = np.vstack([padding, contacts[:, :2]])
-    values = np.concatenate([np.zeros(len(padding)), contacts[:, 2]])
-    surface = natural_neighbour(sites, values, workspace.query_xy_m)
+    surface = reconstruct_m(workspace, contacts)
     return GroundTruth(grid_contacts_m=contacts, grid_on_object=on_object, surface_m=surface, spacing_m=spacing_m)
 
 

@@ -36,8 +36,9 @@ Degenerate inputs
 - Outside the convex hull Sibson's interpolant is undefined (the cell of q is unbounded);
   there the value is the linear interpolation at the nearest point of the hull boundary,
   which keeps the surface continuous. The environment never relies on this: it pads the
-  data with points at table height just outside the workspace (:func:`padding_points`),
-  so every query lies strictly inside the hull.
+  data with points at table height just outside the workspace (the table prior,
+  :func:`tactile_env.surface_estimate.table_prior_xy_m`), so every query lies strictly inside
+  the hull.
 """
 
 from __future__ import annotations
@@ -100,24 +101,6 @@ def rmse_mm(surface_z_m: np.ndarray, reference_z_m: np.ndarray) -> float:
     return float(np.sqrt(np.mean(difference_m**2)) * 1000.0)
 
 
-def padding_points(
-    low_xy_m: np.ndarray, high_xy_m: np.ndarray, margin_m: float = 0.005, per_side: int = 4
-) -> np.ndarray:
-    """Sites at table height on a rectangle ``margin_m`` outside the workspace, shape (4 * per_side, 2) [m].
-
-    The object lies inside the workspace, so the table height is a sound prior at its border;
-    with these sites every query point of the workspace lies strictly inside the convex hull.
-    """
-    low = np.asarray(low_xy_m, dtype=float) - margin_m
-    high = np.asarray(high_xy_m, dtype=float) + margin_m
-    fractions = np.arange(per_side) / per_side
-    bottom = np.column_stack([low[0] + fractions * (high[0] - low[0]), np.full(per_side, low[1])])
-    right = np.column_stack([np.full(per_side, high[0]), low[1] + fractions * (high[1] - low[1])])
-    top = np.column_stack([high[0] - fractions * (high[0] - low[0]), np.full(per_side, high[1])])
-    left = np.column_stack([np.full(per_side, low[0]), high[1] - fractions * (high[1] - low[1])])
-    return np.vstack([bottom, right, top, left])
-
-
 def merge_duplicates(
     xy: np.ndarray, z: np.ndarray, tolerance_m: float = DUPLICATE_TOLERANCE_M
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -156,7 +139,7 @@ class IncrementalNaturalNeighbour:
 
     Args:
         query_xy: the fixed query points, shape (m, 2) [m].
-        base_xy: sites present from the start (e.g. :func:`padding_points`), shape (k, 2), k >= 3,
+        base_xy: sites present from the start (e.g. the table prior), shape (k, 2), k >= 3,
             not collinear, with every query strictly inside their convex hull.
         base_z: their values, shape (k,).
     """

@@ -8,7 +8,7 @@ import pytest
 import agents
 from agents.gpc import authors_confidence, authors_start_band
 from tactile_env.observation import encode_contacts
-from tactile_env.reconstruction import padding_points
+from tactile_env.surface_estimate import table_prior_xy_m
 from tactile_env.workspace import Workspace
 
 WORKSPACE = Workspace()
@@ -81,7 +81,7 @@ def test_the_first_waypoint_is_the_centre_then_the_model_decides() -> None:
     # one contact plus the 316 border sites of addPaddingPoints: a binary classifier already
     assert len(agent.gp_.eigen.x_m) == 316 + 1
     assert agent.classifier_ is not None and list(agent.classes_) == [0, 1]
-    expected = padding_points(WORKSPACE.low_xy_m, WORKSPACE.high_xy_m, per_side=79)
+    expected = table_prior_xy_m(WORKSPACE, per_side=79)
     np.testing.assert_array_equal(agent.gp_.eigen.x_m[:316], expected)
 
 

@@ -9,7 +9,7 @@ import agents
 from agents.gp import HoldoutCV, squared_loss
 from agents.gpr import GP_PRIOR_SITES_PER_SIDE
 from tactile_env.observation import encode_contacts
-from tactile_env.reconstruction import padding_points
+from tactile_env.surface_estimate import table_prior_xy_m
 from tactile_env.workspace import Workspace
 
 WORKSPACE = Workspace()
@@ -47,11 +47,11 @@ def on_border(xy_m: np.ndarray, tolerance_m: float = 1e-4) -> np.ndarray:
 def test_the_prior_sites_are_the_reconstructions_rectangle_at_table_height(name: str) -> None:
     agent = agents.make(name, WORKSPACE, seed=0)
     explore(agent, 8)
-    expected = padding_points(WORKSPACE.low_xy_m, WORKSPACE.high_xy_m, per_side=GP_PRIOR_SITES_PER_SIDE)
+    expected = table_prior_xy_m(WORKSPACE, per_side=GP_PRIOR_SITES_PER_SIDE)
     np.testing.assert_array_equal(agent.gp_.eigen.x_m[: len(expected)], expected)
     assert len(agent.gp_.eigen.x_m) == len(expected) + 7  # the 8th decision saw 7 contacts
     # the same rectangle as the env's 16 sites: 5 mm outside the workspace
-    env_sites = padding_points(WORKSPACE.low_xy_m, WORKSPACE.high_xy_m)
+    env_sites = table_prior_xy_m(WORKSPACE)
     np.testing.assert_allclose(expected.min(axis=0), env_sites.min(axis=0))
     np.testing.assert_allclose(expected.max(axis=0), env_sites.max(axis=0))
 

@@ -8,9 +8,9 @@ from tactile_env.reconstruction import (
     IncrementalNaturalNeighbour,
     merge_duplicates,
     natural_neighbour,
-    padding_points,
     rmse_mm,
 )
+from tactile_env.surface_estimate import table_prior_xy_m
 from tactile_env.workspace import Workspace
 
 from .sibson_reference import sibson_reference
@@ -97,7 +97,7 @@ def test_bad_input_says_what_was_wrong():
 
 def test_incremental_surface_equals_full_recomputation():
     workspace = Workspace()
-    padding = padding_points(workspace.low_xy_m, workspace.high_xy_m)
+    padding = table_prior_xy_m(workspace)
     surface = IncrementalNaturalNeighbour(workspace.query_xy_m, padding, np.zeros(len(padding)))
     rng = np.random.default_rng(6)
     sites = rng.uniform(size=(40, 2)) * workspace.high_xy_m
