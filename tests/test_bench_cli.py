@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from PIL import Image
@@ -86,3 +87,36 @@ def test_figures_are_drawn_by_agg_and_saved_at_one_resolution(tmp_path: Path) ->
     assert isinstance(figure.canvas, FigureCanvasAgg)
     with Image.open(save_figure(figure, tmp_path / "line.png")) as image:
         assert image.size == (2 * SAVE_DPI, 1 * SAVE_DPI)
+
+
+def test_the_pre_scan_reads_each_object_once_without_an_env(monkeypatch) -> None:
+    scanned = []
+    monkeypatch.setattr(runner, "TactileExploreEnv", lambda *args, **kwargs: pytest.fail("an env was built"))
+    monkeypatch.setattr(runner, "scan_object_spec", lambda spec, **kwargs: scanned.append((spec, kwargs)))
+    specs = runner.plan(["arch", "random:3"], ["random", "grid"], 2, 3, 0, {"contact_noise_m": 0.001})
+    runner._prepare_ground_truths(specs)
+    assert scanned == [("arch", {"seed": specs[0].seed}), ("random:3", {"seed": specs[4].seed})]
+    scanned.clear()
+    runner._prepare_ground_truths(runner.plan(["arch"], ["random"], 2, 3, 0, {"random_pose": True}))
+    assert scanned == []  # each seed poses the object anew: nothing to share
+
+
+def test_a_failing_pre_scan_is_left_to_the_runs(monkeypatch) -> None:
+    def broken(spec: str, **kwargs: object) -> None:
+        raise FileNotFoundError(spec)
+
+    monkeypatch.setattr(runner, "scan_object_spec", broken)
+    runner._prepare_ground_truths(runner.plan(["missing.obj"], ["random"], 1, 3, 0))
+
+
+def test_the_figure_background_is_the_runs_scan() -> None:
+    # the seed poses the object; a coarse scan keeps the test fast
+    env_kwargs = {"random_pose": True, "contact_noise_m": 0.001, "ground_truth_spacing_m": 0.02}
+    (height_m,) = cli._height_maps(["arch"], env_kwargs, Workspace()).values()
+    env = TactileExploreEnv(object="arch", max_contacts=1, **env_kwargs)
+    try:
+        env.reset(seed=0)
+        n = env.workspace.query_grid_n
+        assert np.array_equal(height_m, env.truth.surface_m.reshape(n, n))
+    finally:
+        env.close()
