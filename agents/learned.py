@@ -99,6 +99,7 @@ class LearnedAgent(Agent):
         self.deterministic = bool(deterministic)
 
     def reset(self) -> None:
+        """Start a new episode; a loaded policy that samples has torch's generator re-seeded."""
         super().reset()
         if hasattr(self, "policy_"):
             self._seed_sampling()

@@ -28,7 +28,7 @@ def run_config_files(zip_path: str | Path) -> list[Path]:
     """The run configs an SB3 zip's algorithm may be read from, in the order they are tried.
 
     Args:
-        zip_path: an SB3 ``<name>.zip``: a run's ``model.zip``, a checkpoint
+        zip_path: An SB3 ``<name>.zip``: a run's ``model.zip``, a checkpoint
             ``checkpoints/model_<steps>_steps.zip``, or rl-zoo3's output.
 
     Returns:

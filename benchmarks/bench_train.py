@@ -29,6 +29,18 @@ from train.envs import make_vec_env
 
 
 def learn_steps_per_s(objects: str, n_envs: int, timesteps: int, max_contacts: int, seed: int) -> float:
+    """Env steps per second of ``PPO.learn`` with ppo.yml.
+
+    Args:
+        objects: The training objects (an object list).
+        n_envs: Parallel envs.
+        timesteps: Env steps to learn from.
+        max_contacts: Contacts per episode.
+        seed: Seed of the model and the envs.
+
+    Returns:
+        Env steps (all envs together) per second of wall clock.
+    """
     config = resolve("ppo", objects=objects, max_contacts=max_contacts, n_envs=n_envs, timesteps=timesteps, seed=seed)
     env = make_vec_env(expand_object_specs(objects), config.make_env_kwargs(), n_envs)
     try:
@@ -41,6 +53,18 @@ def learn_steps_per_s(objects: str, n_envs: int, timesteps: int, max_contacts: i
 
 
 def env_steps_per_s(objects: str, n_envs: int, timesteps: int, max_contacts: int, seed: int) -> float:
+    """Env steps per second of the same vectorised envs, stepped with random actions (no learner).
+
+    Args:
+        objects: The objects (an object list).
+        n_envs: Parallel envs.
+        timesteps: Env steps to take, rounded up to a multiple of ``n_envs``.
+        max_contacts: Contacts per episode.
+        seed: Seed of the envs and the actions.
+
+    Returns:
+        Env steps (all envs together) per second of wall clock.
+    """
     env = make_vec_env(expand_object_specs(objects), {"max_contacts": max_contacts}, n_envs)
     try:
         env.seed(seed)
@@ -56,7 +80,14 @@ def env_steps_per_s(objects: str, n_envs: int, timesteps: int, max_contacts: int
 
 
 def new_shape_reset_s(seed: int) -> float:
-    """Seconds of a reset that draws (and scans) a new procedural shape."""
+    """Seconds of a reset that draws (and scans) a new procedural shape.
+
+    Args:
+        seed: The reset's seed, which picks the shape.
+
+    Returns:
+        The reset's wall-clock time [s].
+    """
     env = TactileExploreEnv(object="random", max_contacts=1)
     start = time.perf_counter()
     env.reset(seed=seed)
@@ -66,7 +97,11 @@ def new_shape_reset_s(seed: int) -> float:
 
 
 def warm_up(objects: str) -> None:
-    """Scan the ground truth of each fixed object into the cache, so that no timing includes it."""
+    """Scan the ground truth of each fixed object into the cache, so that no timing includes it.
+
+    Args:
+        objects: An object list; the families (a new shape every reset) are skipped.
+    """
     for spec in expand_object_specs(objects):
         if spec not in FAMILY_SPECS:
             env = TactileExploreEnv(object=spec, max_contacts=1)
@@ -75,6 +110,7 @@ def warm_up(objects: str) -> None:
 
 
 def main() -> None:
+    """Parse the options and print the figures, with a fresh ground-truth cache."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--objects", default="arch,random", help="object specs to measure, comma-separated")
     parser.add_argument("--n-envs", default="1,2", help="numbers of envs, comma-separated")
@@ -90,7 +126,11 @@ def main() -> None:
 
 
 def measure(args: argparse.Namespace) -> None:
-    """Print the figures of the module docstring."""
+    """Print the figures of the module docstring.
+
+    Args:
+        args: The parsed options of :func:`main`.
+    """
     resets = [new_shape_reset_s(10_000 + seed) for seed in range(args.repeats)]
     print(f"reset with a new procedural shape (its ground-truth scan): median {np.median(resets):.2f} s")
     print(f"PPO, train/hyperparams/ppo.yml, {args.timesteps} steps per run, max_contacts={args.max_contacts}, "

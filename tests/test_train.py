@@ -30,7 +30,7 @@ from agents.policy_file import load_policy
 from agents.tactile_extractor import TactileExtractor
 from train import export
 from train.callbacks import final_rmse_mm
-from train.checkpoints import checkpoints, latest_checkpoint
+from train.checkpoints import checkpoints
 from train.cli import main, parser
 from train.config import EXTRACTOR_CLASS_PATHS, algo_kwargs, read_policy_kwargs_string, resolve, resolve_policy_kwargs
 from train.envs import ObjectSampler, make_vec_env
@@ -320,7 +320,6 @@ def test_a_run_directory_holds_model_config_checkpoints_and_curve(run_dir):
     assert config["provenance"]["git_commit"]
     assert read_config(run_dir).hyperparams["n_steps"] == 64
     assert [path.name for path in checkpoints(run_dir)] == ["model_256_steps.zip", "model_128_steps.zip"]
-    assert latest_checkpoint(run_dir).name == "model_256_steps.zip"
     # The last checkpoint is the final model, saved after the last update.
     last, final = PPO.load(run_dir / "checkpoints" / "model_256_steps.zip"), PPO.load(run_dir / "model.zip")
     assert last.num_timesteps == final.num_timesteps == 256
@@ -522,7 +521,7 @@ def test_resume_continues_from_the_latest_checkpoint(run_dir, tmp_path):
     stored = yaml.safe_load((resumed / "config.yml").read_text())
     assert "--resume" not in stored["provenance"]["command"]
     assert stored["resumes"][0]["from"].endswith("model_128_steps.zip")
-    assert latest_checkpoint(resumed).name == "model_384_steps.zip"
+    assert checkpoints(resumed)[0].name == "model_384_steps.zip"
     with np.load(resumed / "evaluations.npz") as data:
         assert data["timesteps"].tolist() == [0, 128, 256, 384]
 

@@ -30,9 +30,12 @@ class StopOnSignal(BaseCallback):
     the caller saves the model: at most the rollout under way is lost, never an update. A second
     signal raises KeyboardInterrupt at once, for a run that should die without saving.
 
+    Args:
+        verbose: 1 says on stderr, once, that a signal stops the run; 0 is quiet.
+
     Attributes:
-        signal_received_: the first signal received (a :class:`signal.Signals`), else None.
-        learned_timesteps_: the model's step count when the rollout under way began: the steps
+        signal_received_: The first signal received (a :class:`signal.Signals`), else None.
+        learned_timesteps_: The model's step count when the rollout under way began: the steps
             its weights have learned from (the rollout a signal cuts short is never learned).
     """
 
@@ -44,7 +47,11 @@ class StopOnSignal(BaseCallback):
 
     @property
     def exit_status(self) -> int:
-        """The shell's status for a process ended by the signal received: 130 for SIGINT, 143 for SIGTERM."""
+        """The shell's status for a process ended by the signal received: 130 for SIGINT, 143 for SIGTERM.
+
+        Raises:
+            ValueError: No signal has been received.
+        """
         if self.signal_received_ is None:
             raise ValueError("no signal has been received")
         return 128 + int(self.signal_received_)
@@ -91,10 +98,19 @@ Policy = Callable[[Mapping[str, np.ndarray]], np.ndarray]
 
 
 def final_rmse_mm(policy: Policy, env: gym.Env, objects: Sequence[str], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Run one full episode per object; the final and the start RMSE of each [mm], shapes (n_objects,).
+    """Run one full episode per object and score it.
 
     The env is reset with ``options={"object": spec}`` and ``seed`` for every object, so the
     figures of two policies (or two checkpoints) are comparable episode by episode.
+
+    Args:
+        policy: Observation -> action (2,).
+        env: A TactileExplore-v0 env.
+        objects: Object specs of the env, one episode each.
+        seed: The reset seed of every episode.
+
+    Returns:
+        The final and the start RMSE of each episode [mm], shapes (n_objects,).
     """
     final = np.empty(len(objects))
     start = np.empty(len(objects))
@@ -158,10 +174,12 @@ class HeldOutEvalCallback(BaseCallback):
 
     @property
     def npz_path(self) -> Path:
+        """The history of the evaluations, ``out_dir/evaluations.npz``."""
         return self.out_dir / "evaluations.npz"
 
     @property
     def csv_path(self) -> Path:
+        """The same as a table, ``out_dir/evaluations.csv``."""
         return self.out_dir / "evaluations.csv"
 
     def _init_callback(self) -> None:
@@ -197,7 +215,11 @@ class HeldOutEvalCallback(BaseCallback):
         self._env.close()
 
     def evaluate(self) -> float:
-        """Evaluate now, append to the history and the files; the mean final RMSE [mm]."""
+        """Evaluate now and append the result to the history and the files.
+
+        Returns:
+            The mean final RMSE over the objects [mm].
+        """
         final, start = final_rmse_mm(
             lambda obs: self.model.predict(obs, deterministic=True)[0], self._env, self.objects, self.seed
         )

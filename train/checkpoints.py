@@ -27,12 +27,27 @@ _CHECKPOINT = re.compile(rf"{CHECKPOINT_PREFIX}_(\d+)_steps\.zip")
 
 
 def checkpoint_path(out_dir: str | Path, steps: int) -> Path:
-    """Where the checkpoint of ``out_dir`` after ``steps`` env steps goes."""
+    """Where the checkpoint of a run after some env steps goes.
+
+    Args:
+        out_dir: The run directory.
+        steps: Env steps (all envs together) the checkpoint holds.
+
+    Returns:
+        ``out_dir/checkpoints/model_<steps>_steps.zip``.
+    """
     return Path(out_dir) / CHECKPOINT_DIR / f"{CHECKPOINT_PREFIX}_{steps}_steps.zip"
 
 
 def checkpoints(out_dir: str | Path) -> list[Path]:
-    """The checkpoints of ``out_dir``, most steps first."""
+    """The checkpoints of a run, most steps first.
+
+    Args:
+        out_dir: The run directory.
+
+    Returns:
+        The files named as :func:`checkpoint_path` names them, most steps first; empty for none.
+    """
     found = [
         (int(m.group(1)), p)
         for p in (Path(out_dir) / CHECKPOINT_DIR).glob("*.zip")
@@ -41,14 +56,15 @@ def checkpoints(out_dir: str | Path) -> list[Path]:
     return [path for _, path in sorted(found, reverse=True)]
 
 
-def latest_checkpoint(out_dir: str | Path) -> Path | None:
-    """The checkpoint of ``out_dir`` with the most steps, or None."""
-    found = checkpoints(out_dir)
-    return found[0] if found else None
-
-
 def resume_candidates(out_dir: str | Path) -> list[Path]:
-    """What ``--resume`` tries, in order: the checkpoints, most steps first, then ``model.zip``."""
+    """What ``--resume`` tries, in order.
+
+    Args:
+        out_dir: The run directory.
+
+    Returns:
+        The checkpoints, most steps first, then ``model.zip`` if there is one.
+    """
     final = Path(out_dir) / FINAL_MODEL
     return [*checkpoints(out_dir), *([final] if final.is_file() else [])]
 
@@ -62,8 +78,18 @@ def load_newest_readable(
 ) -> tuple[BaseAlgorithm, Path]:
     """The first of ``candidates`` that ``algo_class.load`` reads, and its path.
 
-    Each unreadable one is skipped with a warning that names it; if none is readable,
-    :class:`NothingToResumeError` lists them all.
+    Each unreadable one is skipped with a warning that names it.
+
+    Args:
+        algo_class: The algorithm of the run (PPO, SAC).
+        candidates: Model files to try, in order (:func:`resume_candidates`).
+        **load_kwargs: Passed on to ``algo_class.load`` (``env``, ``device``).
+
+    Returns:
+        The model and the file it was read from.
+
+    Raises:
+        NothingToResumeError: None is readable (the message lists them all) or none is given.
     """
     skipped = []
     for path in candidates:
@@ -79,7 +105,15 @@ def load_newest_readable(
 
 
 def save_model(model: BaseAlgorithm, path: str | Path) -> Path:
-    """``model.save`` to ``path`` through a temporary file in the same folder, renamed into place."""
+    """``model.save`` to ``path`` through a temporary file in the same folder, renamed into place.
+
+    Args:
+        model: The model to save.
+        path: The zip to write.
+
+    Returns:
+        ``path``.
+    """
     path = Path(path)
     write_atomically(path, model.save)
     return path
@@ -93,6 +127,14 @@ class CheckpointEvery(BaseCallback):
     the name's step count has earned. (SB3's ``CheckpointCallback`` saves inside a rollout, before
     that rollout's update, and counts calls of ``env.step()`` rather than env steps.) The end of
     training is saved by the caller. Each file is written whole (:func:`save_model`).
+
+    Args:
+        out_dir: The run directory.
+        interval_steps: Env steps between checkpoints (an integer >= 1).
+        verbose: 1 prints the path of each checkpoint saved; 0 is quiet.
+
+    Raises:
+        ValueError: ``interval_steps`` is not a positive integer.
     """
 
     def __init__(self, out_dir: str | Path, interval_steps: int, verbose: int = 0) -> None:

@@ -45,6 +45,7 @@ def object_list(text: str) -> str:
 
 
 def parser() -> argparse.ArgumentParser:
+    """The parser of ``python -m train``'s options (``--help`` lists them)."""
     p = argparse.ArgumentParser(
         prog="python -m train",
         description="Train a stable-baselines3 policy on TactileExplore-v0.",
@@ -96,7 +97,15 @@ def parser() -> argparse.ArgumentParser:
 
 
 def config_from_args(args: argparse.Namespace, p: argparse.ArgumentParser) -> TrainConfig:
-    """The config of a fresh run; errors in it are reported as usage errors."""
+    """The config of a fresh run; errors in it are reported as usage errors.
+
+    Args:
+        args: The parsed options.
+        p: Their parser, which reports the errors (and exits with status 2).
+
+    Returns:
+        The resolved config.
+    """
     if args.algo is None:
         p.error("--algo is required (unless --resume)")
     try:
@@ -118,7 +127,15 @@ def config_from_args(args: argparse.Namespace, p: argparse.ArgumentParser) -> Tr
 
 
 def resumed_config(args: argparse.Namespace, p: argparse.ArgumentParser) -> TrainConfig:
-    """The stored config of the run in ``--out``; only ``--timesteps`` may change it."""
+    """The stored config of the run in ``--out``; only ``--timesteps`` may change it.
+
+    Args:
+        args: The parsed options.
+        p: Their parser, which reports the errors (and exits with status 2).
+
+    Returns:
+        The run's config, with the new ``timesteps`` if given.
+    """
     given = [f"--{name.replace('_', '-')}" for name in RESUME_FIXED if getattr(args, name) is not None]
     if given:
         p.error(f"{', '.join(given)} cannot change a resumed run (its config.yml holds them); give only --timesteps")
@@ -134,7 +151,11 @@ def resumed_config(args: argparse.Namespace, p: argparse.ArgumentParser) -> Trai
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """Train; SIGINT or SIGTERM saves a checkpoint and exits with status 130 or 143."""
+    """Train; SIGINT or SIGTERM saves a checkpoint and exits with status 130 or 143.
+
+    Args:
+        argv: The command-line arguments; None reads ``sys.argv``.
+    """
     p = parser()
     args = p.parse_args(argv)
     config = resumed_config(args, p) if args.resume else config_from_args(args, p)

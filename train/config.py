@@ -145,6 +145,7 @@ class TrainConfig:
 
     @property
     def algo_class(self) -> type[BaseAlgorithm]:
+        """The SB3 class of :attr:`algo` (PPO, SAC)."""
         return ALGOS[self.algo]
 
     @property
@@ -171,6 +172,7 @@ class TrainConfig:
         return {**self.env_kwargs, "max_contacts": self.max_contacts}
 
     def to_dict(self) -> dict[str, Any]:
+        """The fields as plain YAML data (lists, dicts), as ``config.yml`` holds them."""
         data = dataclasses.asdict(self)
         data["hyperparams"] = dict(self.hyperparams)
         data["eval_objects"] = list(self.eval_objects)
@@ -179,6 +181,14 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
+        """The config of :meth:`to_dict`'s data (other keys, such as ``provenance``, are ignored).
+
+        Args:
+            data: The content of a ``config.yml``.
+
+        Returns:
+            The config, checked as any other.
+        """
         names = {f.name for f in dataclasses.fields(cls)}
         values = {key: value for key, value in data.items() if key in names}
         values["eval_objects"] = tuple(values.get("eval_objects", ()))
@@ -186,17 +196,37 @@ class TrainConfig:
 
 
 def algo_parameters(algo: str) -> tuple[str, ...]:
-    """Keyword arguments of the algorithm's constructor, other than ``policy`` and ``env``."""
+    """Keyword arguments of the algorithm's constructor, other than ``policy`` and ``env``.
+
+    Args:
+        algo: A key of :data:`agents.sb3_classes.ALGOS`.
+
+    Returns:
+        Their names, in the constructor's order.
+    """
     parameters = inspect.signature(ALGOS[algo].__init__).parameters
     return tuple(name for name in parameters if name not in ("self", "policy", "env"))
 
 
 def default_config_file(algo: str) -> Path:
+    """The shipped hyperparameter file of ``algo``, ``train/hyperparams/<algo>.yml``."""
     return HYPERPARAMS_DIR / f"{algo}.yml"
 
 
 def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict[str, Any]:
-    """The ``env_id`` section of an rl-zoo3-style YAML file."""
+    """The ``env_id`` section of an rl-zoo3-style YAML file.
+
+    Args:
+        path: The file.
+        env_id: Its top-level key to read.
+
+    Returns:
+        The section, hyperparameter names to values as written.
+
+    Raises:
+        FileNotFoundError: There is no file at ``path``.
+        ValueError: The file has no such section, or it is not a mapping.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"hyperparameter file {path} does not exist")
@@ -216,6 +246,15 @@ def get_class_by_name(name: str) -> type:
 
     rl-zoo3's namesake imports any module; this one imports nothing, so that a config cannot
     name ``os.system`` or a module whose import runs code.
+
+    Args:
+        name: A dotted class path, e.g. ``agents.tactile_extractor.TactileExtractor``.
+
+    Returns:
+        The class.
+
+    Raises:
+        ValueError: ``name`` is not one of :data:`EXTRACTOR_CLASS_PATHS`.
     """
     if not isinstance(name, str) or name not in EXTRACTOR_CLASS_PATHS:
         raise ValueError(
@@ -241,6 +280,15 @@ def read_policy_kwargs_string(text: str) -> Any:
     Only data and the names listed in the module docstring are accepted; anything else (a call
     of another function, an attribute walk such as ``().__class__``, ``__import__``, a lambda,
     an operator other than a sign) is a ValueError that says what is allowed.
+
+    Args:
+        text: The string, e.g. ``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``.
+
+    Returns:
+        Its value, with the names resolved into classes.
+
+    Raises:
+        ValueError: The text is no expression, or holds anything but what is allowed.
     """
     try:
         tree = ast.parse(text, mode="eval")
@@ -287,7 +335,18 @@ def _read_node(node: ast.expr, text: str) -> Any:
 
 
 def resolve_policy_kwargs(value: str | Mapping[str, Any] | None) -> dict[str, Any]:
-    """``policy_kwargs`` of a file (an rl-zoo3 string or a mapping) as keyword arguments of the policy."""
+    """``policy_kwargs`` of a file as keyword arguments of the policy.
+
+    Args:
+        value: An rl-zoo3 string (:func:`read_policy_kwargs_string`), a mapping whose
+            ``features_extractor_class`` and ``activation_fn`` may be names, or None.
+
+    Returns:
+        The keyword arguments, classes in place of names; empty for None.
+
+    Raises:
+        ValueError: A string that is not allowed, a value that is no mapping, or an unknown name.
+    """
     if value is None:
         return {}
     if isinstance(value, str):
@@ -315,7 +374,14 @@ def resolve_policy_kwargs(value: str | Mapping[str, Any] | None) -> dict[str, An
 
 
 def linear_schedule(initial_value: float) -> Callable[[float], float]:
-    """rl-zoo3's "lin_X": X at the start, falling linearly to 0 at the end (SB3's progress_remaining)."""
+    """rl-zoo3's "lin_X": X at the start, falling linearly to 0 at the end.
+
+    Args:
+        initial_value: X.
+
+    Returns:
+        The schedule, a function of SB3's ``progress_remaining`` (1 at the start, 0 at the end).
+    """
 
     def schedule(progress_remaining: float) -> float:
         return progress_remaining * initial_value
@@ -337,7 +403,17 @@ def _schedule(name: str, value: Any) -> Any:
 
 
 def algo_kwargs(config: TrainConfig) -> dict[str, Any]:
-    """The keyword arguments of the algorithm's constructor (policy included, env excluded)."""
+    """The keyword arguments of the algorithm's constructor (policy included, env excluded).
+
+    Args:
+        config: The run's config.
+
+    Returns:
+        Its hyperparameters with ``policy_kwargs`` and the schedules resolved, and its seed.
+
+    Raises:
+        ValueError: A ``policy_kwargs`` or a schedule that cannot be resolved.
+    """
     kwargs = {key: value for key, value in config.hyperparams.items() if key not in RUN_KEYS}
     kwargs["policy"] = config.hyperparams.get("policy", "MultiInputPolicy")
     kwargs["policy_kwargs"] = resolve_policy_kwargs(kwargs.get("policy_kwargs"))
@@ -363,7 +439,24 @@ def resolve(
 
     ``env_kwargs`` of the file supply the defaults of ``objects`` (its ``object``, else
     "random") and ``max_contacts`` (else 150); the file's ``n_envs`` and ``n_timesteps`` those of
-    ``n_envs`` (else 1) and ``timesteps``. ``settings`` are further :class:`TrainConfig` fields.
+    ``n_envs`` (else 1) and ``timesteps``.
+
+    Args:
+        algo: A key of :data:`agents.sb3_classes.ALGOS`.
+        config_file: The hyperparameter file; None is the shipped one of ``algo``.
+        objects: Training objects (an object list); None: the file's.
+        max_contacts: Contacts per episode; None: the file's.
+        n_envs: Parallel envs; None: the file's.
+        timesteps: Total env steps; None: the file's ``n_timesteps``.
+        seed: The run's seed.
+        **settings: Further :class:`TrainConfig` fields.
+
+    Returns:
+        The checked config.
+
+    Raises:
+        FileNotFoundError: The hyperparameter file is missing.
+        ValueError: An unknown algorithm, a bad file or value, or no ``timesteps`` anywhere.
     """
     check_choice("algo", algo, ALGOS)
     path = Path(config_file) if config_file is not None else default_config_file(algo)

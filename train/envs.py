@@ -40,7 +40,18 @@ class ObjectSampler(gym.Wrapper):
         self.specs = tuple(specs)
         self._rng = np.random.default_rng()
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Reset the env on the object drawn, unless ``options`` name one.
+
+        Args:
+            seed: Seeds the draws of this and the next resets, and the env.
+            options: Reset options of the env; an ``object`` given here is not replaced.
+
+        Returns:
+            The env's first observation and info.
+        """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         options = dict(options or {})
@@ -57,8 +68,15 @@ def make_env_fn(
 ) -> Callable[[], gym.Env]:
     """A picklable constructor of one training env (for SubprocVecEnv's workers).
 
-    ``append`` continues an existing monitor file (a resumed run) instead of replacing it.
-    ``in_worker``: the constructor runs in a worker process, which then ignores SIGINT.
+    Args:
+        specs: Object specs; more than one puts an :class:`ObjectSampler` around the env.
+        env_kwargs: Keyword arguments of the env besides ``object``.
+        monitor_path: Monitor's file (``.monitor.csv`` is appended); None writes none.
+        append: Continue an existing monitor file (a resumed run) instead of replacing it.
+        in_worker: The constructor runs in a worker process, which then ignores SIGINT.
+
+    Returns:
+        A function of no arguments that builds the monitored env.
     """
 
     def make() -> gym.Env:
@@ -83,10 +101,20 @@ def make_vec_env(
     monitor_dir: Path | None = None,
     append: bool = False,
 ) -> VecEnv:
-    """``n_envs`` monitored envs: a DummyVecEnv for one, a SubprocVecEnv (one process each) for more.
+    """Monitored training envs: a DummyVecEnv for one, a SubprocVecEnv (one process each) for more.
 
     A script that builds the SubprocVecEnv must guard its entry point with
     ``if __name__ == "__main__":``, since the workers re-import the main module.
+
+    Args:
+        specs: Object specs of every env (see :func:`make_env_fn`).
+        env_kwargs: Keyword arguments of every env besides ``object``.
+        n_envs: How many envs.
+        monitor_dir: Folder of the monitor files ``env_<i>.monitor.csv``; None writes none.
+        append: Continue existing monitor files (a resumed run).
+
+    Returns:
+        The vectorised envs.
     """
     if monitor_dir is not None:
         monitor_dir.mkdir(parents=True, exist_ok=True)

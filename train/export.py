@@ -19,6 +19,7 @@ from train.run import FINAL_POLICY
 
 
 def parser() -> argparse.ArgumentParser:
+    """The parser of ``python -m train.export``'s arguments."""
     p = argparse.ArgumentParser(
         prog="python -m train.export",
         description="Convert a stable-baselines3 .zip (a trusted one: loading it runs the code it names) into "
@@ -33,6 +34,11 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    """Convert the zip; a missing or damaged one is a usage error (exit status 2).
+
+    Args:
+        argv: The command-line arguments; None reads ``sys.argv``.
+    """
     p = parser()
     args = p.parse_args(argv)
     source = Path(args.source)

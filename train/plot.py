@@ -19,11 +19,17 @@ EPISODE_COLUMNS = ("timesteps", "return_mm", "final_rmse_mm", "start_rmse_mm")
 
 
 def training_episodes(run_dir: Path) -> np.ndarray:
-    """The training episodes of all envs, shape (n_episodes, 4) (see EPISODE_COLUMNS), by env steps.
+    """The training episodes of all envs, by env steps.
 
     The envs of a VecEnv step together, so an episode of env i that ends after s steps of env i
     ends after n_envs * s steps in all. Episodes cut short by an interruption leave no row, so
     after a resume the figure runs slightly behind the true count.
+
+    Args:
+        run_dir: The run directory (its ``monitor/*.monitor.csv`` are read).
+
+    Returns:
+        Shape (n_episodes, 4), the columns of :data:`EPISODE_COLUMNS`, sorted by env steps.
     """
     paths = sorted((Path(run_dir) / "monitor").glob("*.monitor.csv"))
     tables = []
@@ -43,13 +49,26 @@ def training_episodes(run_dir: Path) -> np.ndarray:
 
 
 def held_out_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Env steps and mean final RMSE [mm] of the held-out evaluations, each (n_evals,)."""
+    """The held-out evaluations of a run.
+
+    Args:
+        run_dir: The run directory (its ``evaluations.csv`` is read).
+
+    Returns:
+        Env steps and the mean final RMSE [mm] of each evaluation, each shape (n_evals,).
+    """
     with (Path(run_dir) / "evaluations.csv").open() as stream:
         rows = list(csv.DictReader(stream))
     return np.array([int(r["timesteps"]) for r in rows]), np.array([float(r["mean_final_rmse_mm"]) for r in rows])
 
 
 def write_episodes_csv(episodes: np.ndarray, path: Path) -> None:
+    """Write :func:`training_episodes`' table as a CSV with the header :data:`EPISODE_COLUMNS`.
+
+    Args:
+        episodes: Shape (n_episodes, 4).
+        path: The CSV to write.
+    """
     with path.open("w", newline="") as stream:
         writer = csv.writer(stream)
         writer.writerow(EPISODE_COLUMNS)
@@ -58,6 +77,13 @@ def write_episodes_csv(episodes: np.ndarray, path: Path) -> None:
 
 
 def plot(run_dir: Path, png_path: Path, window: int = 20) -> None:
+    """Draw the two panels of the module docstring into a PNG.
+
+    Args:
+        run_dir: The run directory.
+        png_path: The PNG to write.
+        window: Episodes of the moving mean of the training panel.
+    """
     import matplotlib
 
     matplotlib.use("Agg")  # files only, no display
@@ -82,6 +108,11 @@ def plot(run_dir: Path, png_path: Path, window: int = 20) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    """Write the CSV and the PNG of a run; a run without evaluations is a usage error.
+
+    Args:
+        argv: The command-line arguments; None reads ``sys.argv``.
+    """
     parser = argparse.ArgumentParser(prog="python -m train.plot", description=__doc__)
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--png", type=Path, help="default RUN_DIR/training_curve.png")

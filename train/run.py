@@ -55,9 +55,9 @@ class TrainingInterruptedError(Exception):
 
     Attributes:
         signal_name: "SIGINT" or "SIGTERM".
-        exit_status: the shell's status for it, 128 + the signal number (130, 143).
-        checkpoint: the checkpoint written.
-        num_timesteps: the env steps it holds.
+        exit_status: The shell's status for it, 128 + the signal number (130, 143).
+        checkpoint: The checkpoint written.
+        num_timesteps: The env steps it holds.
     """
 
     def __init__(self, signal_name: str, exit_status: int, checkpoint: Path, num_timesteps: int) -> None:
@@ -69,7 +69,14 @@ class TrainingInterruptedError(Exception):
 
 
 def git_commit(cwd: Path | None = None) -> str:
-    """``git rev-parse HEAD`` of the source tree, or "unknown" outside a git checkout."""
+    """The commit of the source tree, for the provenance of a run.
+
+    Args:
+        cwd: Where to ask git; None is this package's folder.
+
+    Returns:
+        ``git rev-parse HEAD``, or "unknown" outside a git checkout (or without git).
+    """
     cwd = cwd or Path(__file__).resolve().parent
     try:
         result = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10)
@@ -79,6 +86,7 @@ def git_commit(cwd: Path | None = None) -> str:
 
 
 def provenance() -> dict[str, str]:
+    """The versions of tactile_env, stable-baselines3 and torch, the git commit and the command line."""
     return {
         "tactile_env_version": str(tactile_env.__version__),
         "stable_baselines3_version": str(stable_baselines3.__version__),
@@ -89,7 +97,13 @@ def provenance() -> dict[str, str]:
 
 
 def write_config(out_dir: Path, config: TrainConfig, resumed_from: Path | None = None) -> None:
-    """Write ``config.yml``; a resume keeps the first provenance and appends its own to ``resumes``."""
+    """Write ``config.yml``; a resume keeps the first provenance and appends its own to ``resumes``.
+
+    Args:
+        out_dir: The run directory.
+        config: The run's config.
+        resumed_from: The checkpoint a resumed run continues; None for a fresh run.
+    """
     path = out_dir / "config.yml"
     data = {**config.to_dict(), "provenance": provenance()}
     if resumed_from is not None and path.is_file():
@@ -102,7 +116,17 @@ def write_config(out_dir: Path, config: TrainConfig, resumed_from: Path | None =
 
 
 def read_config(out_dir: Path) -> TrainConfig:
-    """The config a run directory was trained with."""
+    """The config a run directory was trained with.
+
+    Args:
+        out_dir: The run directory.
+
+    Returns:
+        Its ``config.yml``, checked as a :class:`~train.config.TrainConfig`.
+
+    Raises:
+        FileNotFoundError: ``out_dir`` holds no ``config.yml``.
+    """
     path = Path(out_dir) / "config.yml"
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist: {out_dir} is not a run directory")
@@ -121,9 +145,19 @@ def train(
     only once the model is built or loaded. SIGINT and SIGTERM stop the run at its next env
     step: the model is saved as a checkpoint and :class:`TrainingInterruptedError` raised.
 
+    Args:
+        config: The run's config.
+        out_dir: The run directory.
+        resume: Continue the run in ``out_dir`` instead of starting one.
+        progress_bar: Show SB3's progress bar.
+        verbose: 1 prints resumes, evaluations and stops; 0 is quiet.
+
+    Returns:
+        The trained model.
+
     Raises:
         NothingToResumeError: ``resume`` without a readable checkpoint or model.zip.
-        FileExistsError: a fresh run into a directory that holds one.
+        FileExistsError: A fresh run into a directory that holds one.
         TrainingInterruptedError: SIGINT or SIGTERM, after the checkpoint is saved.
     """
     out_dir = Path(out_dir)
