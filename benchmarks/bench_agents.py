@@ -2,7 +2,7 @@
 
 Contacts are synthetic: uniform random (x, y) over the workspace, z from a 50 mm x 40 mm x 30 mm
 box on the table. A decision is one ``predict`` call on an observation built with
-``tactile_env.observation.encode_contacts``. BLAS threads are limited to ``--blas-threads``
+``tactile_env.observation.build_observation``. BLAS threads are limited to ``--blas-threads``
 (default 1, the case of two benchmark workers sharing the two cores): through the GP agents'
 ``blas_threads`` parameter and, for the rest, threadpoolctl. Wall-clock time is the
 figure; CPU time of the process is printed beside it, as it says how much of the wall-clock
@@ -20,7 +20,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 import agents
-from tactile_env.observation import encode_contacts
+from tactile_env.observation import build_observation
 from tactile_env.workspace import Workspace
 
 CONTACT_COUNTS = (10, 50, 100, 150)
@@ -35,18 +35,6 @@ def box_contacts_m(workspace: Workspace, n: int, rng: np.random.Generator) -> np
     x0, x1, y0, y1 = BOX_M
     inside = (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
     return np.column_stack([xy, np.where(inside, BOX_HEIGHT_M, 0.0)])
-
-
-def observation(workspace: Workspace, contacts_m: np.ndarray) -> dict[str, np.ndarray]:
-    encoded, mask = encode_contacts(contacts_m, workspace, MAX_CONTACTS)
-    n = workspace.query_grid_n
-    budget_left = np.array([1.0 - len(contacts_m) / MAX_CONTACTS], dtype=np.float32)
-    return {
-        "contacts": encoded,
-        "contact_mask": mask,
-        "maps": np.zeros((2, n, n), np.uint8),
-        "budget_left": budget_left,
-    }
 
 
 def median_decision_ms(agent: agents.Agent, obs: dict[str, np.ndarray], repeats: int) -> tuple[float, float]:
@@ -82,23 +70,26 @@ def main() -> None:
         "--agents",
         nargs="+",
         default=["random", "grid", "gpr", "gpc", "gpc:authors_code"],
-        help="agent names, NAME:PRESET for a preset",
+        help="agent specs: NAME, or NAME:ARG with ARG a preset (a model path for learned)",
     )
     args = parser.parse_args()
 
     workspace = Workspace()
     rng = np.random.default_rng(0)
-    observations = {n: observation(workspace, box_contacts_m(workspace, n, rng)) for n in CONTACT_COUNTS}
+    observations = {
+        n: build_observation(box_contacts_m(workspace, n, rng), workspace, MAX_CONTACTS) for n in CONTACT_COUNTS
+    }
     print(f"median decision time [ms], wall-clock (CPU), {args.repeats} decisions, {args.blas_threads} BLAS thread(s)")
     print(f"{'agent':<18}" + "".join(f"{f'n={n}':>16}" for n in CONTACT_COUNTS))
     with threadpool_limits(limits=args.blas_threads):
-        for spec in args.agents:
-            name, _, preset = spec.partition(":")
-            # the GP agents set the BLAS threads of their decisions themselves
-            threads = {"blas_threads": args.blas_threads} if "blas_threads" in agents.AGENTS[name].param_names() else {}
-            agent = agents.make(name, workspace, seed=0, preset=preset or None, **threads)
+        for text in args.agents:
+            spec = agents.AgentSpec.parse(text)
+            params = {**spec.params(), "seed": 0}
+            if "blas_threads" in params:  # the GP agents set the BLAS threads of their decisions themselves
+                params["blas_threads"] = args.blas_threads
+            agent = agents.make(spec.name, workspace, **params)
             cells = [median_decision_ms(agent, observations[n], args.repeats) for n in CONTACT_COUNTS]
-            print(f"{spec:<18}" + "".join(f"{f'{wall:.2f} ({cpu:.2f})':>16}" for wall, cpu in cells))
+            print(f"{text:<18}" + "".join(f"{f'{wall:.2f} ({cpu:.2f})':>16}" for wall, cpu in cells))
         print(f"reference (6400 x 150) x (150 x 150) float64 product: {reference_gemm_ms(args.repeats):.2f} ms")
 
 

@@ -13,7 +13,7 @@ from tactile_env.finger import TAXEL_MAX, Finger, FingerConfig, TapResult
 from tactile_env.ground_truth import GroundTruth, check_scan_arguments, ground_truth
 from tactile_env.object_source import ObjectSource
 from tactile_env.objects import ObjectMesh
-from tactile_env.observation import encode_contacts, observation_space
+from tactile_env.observation import build_observation, observation_space
 from tactile_env.sim import Simulation, display_problem
 from tactile_env.surface_estimate import SurfaceEstimate
 from tactile_env.validation import check_choice, check_integer, check_number
@@ -227,7 +227,6 @@ class TactileExploreEnv(gym.Env, EzPickle):
         self._estimate.benchmark_m = self.truth.surface_m
         self._contacts_m = np.zeros((0, 3))
         self._on_object = np.zeros(0, dtype=bool)
-        self._sampled = np.zeros(self.workspace.query_grid_n**2, dtype=bool)
         self._total_robot_time_s = 0.0
         self._total_taps = 0
         self._start_rmse_mm = self._estimate.rmse_mm
@@ -262,7 +261,6 @@ class TactileExploreEnv(gym.Env, EzPickle):
 
         self._contacts_m = np.vstack([self._contacts_m, contact_m])
         self._on_object = np.append(self._on_object, result.on_object)
-        self._sampled[self._nearest_query(contact_m[:2])] = True
         self._total_robot_time_s += result.robot_time_s
         self._total_taps += result.taps
         truncated = len(self._contacts_m) >= self.max_contacts
@@ -347,18 +345,5 @@ class TactileExploreEnv(gym.Env, EzPickle):
             taxels = np.clip(taxels + self.np_random.normal(0.0, self.taxel_noise, size=taxels.shape), 0.0, TAXEL_MAX)
         return contact_m, taxels
 
-    def _nearest_query(self, xy_m: np.ndarray) -> int:
-        n = self.workspace.query_grid_n
-        i = int(np.clip(np.rint(xy_m[0] / self.workspace.size_x_m * (n - 1)), 0, n - 1))
-        j = int(np.clip(np.rint(xy_m[1] / self.workspace.size_y_m * (n - 1)), 0, n - 1))
-        return i * n + j
-
     def _observation(self) -> dict[str, np.ndarray]:
-        contacts, mask = encode_contacts(self._contacts_m, self.workspace, self.max_contacts)
-        n = self.workspace.query_grid_n
-        height = np.clip(self._estimate.values_m / self.workspace.height_m, 0.0, 1.0)
-        maps = np.empty((2, n, n), dtype=np.uint8)
-        maps[0] = np.rint(255.0 * height).reshape(n, n).astype(np.uint8)
-        maps[1] = np.where(self._sampled, 255, 0).reshape(n, n).astype(np.uint8)
-        budget = np.array([1.0 - len(self._contacts_m) / self.max_contacts], dtype=np.float32)
-        return {"contacts": contacts, "contact_mask": mask, "maps": maps, "budget_left": budget}
+        return build_observation(self._contacts_m, self.workspace, self.max_contacts, self._estimate.values_m)

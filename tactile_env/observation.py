@@ -1,7 +1,8 @@
-"""The observation layout of TactileExplore-v0, and how to read contacts back from it.
+"""The observation of TactileExplore-v0: its layout, how it is built, how contacts are read back.
 
-Agents import this module (never the simulator) to decode observations, so the
-layout lives in one place.
+The env builds every observation with :func:`build_observation`, and agents import this module
+(never the simulator) to decode them, so the layout lives in one place; tests and benchmarks
+that feed agents without an env build their observations with the same function.
 
 Keys:
     contacts      float32 (3 * max_contacts,) in [-1, 1]: the (max_contacts, 3) table of the
@@ -11,7 +12,7 @@ Keys:
     contact_mask  float32 (max_contacts,): 1.0 for the rows that hold a contact, else 0.0.
     maps          uint8 (2, N, N), N = workspace.query_grid_n, channel-first:
                   [0] the current reconstruction on the query grid, 255 * z / height_m;
-                  [1] 255 in the query cells nearest to a sampled contact, else 0.
+                  [1] 255 in the query cells nearest to a contact's (x, y), else 0.
                   Index [c, i, j] is the query point (x_i, y_j).
     budget_left   float32 (1,): fraction of the contact budget still to spend, in [0, 1].
 """
@@ -37,6 +38,44 @@ def observation_space(workspace: Workspace, max_contacts: int) -> spaces.Dict:
             "budget_left": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
         }
     )
+
+
+def build_observation(
+    contacts_m: np.ndarray,
+    workspace: Workspace,
+    max_contacts: int,
+    reconstruction_m: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """The observation of an episode with ``contacts_m`` so far, as the module docstring lays it out.
+
+    Args:
+        contacts_m: the contacts so far, shape (n, 3) [m], n <= ``max_contacts`` (an empty
+            sequence for none).
+        workspace: the workspace; its query grid is the maps' grid.
+        max_contacts: the episode's contact budget.
+        reconstruction_m: the current surface estimate on the query grid, shape (N * N,) [m],
+            x-major (:attr:`tactile_env.surface_estimate.SurfaceEstimate.values_m`); None for the
+            flat table, the estimate before any contact (for callers without an estimate, such as
+            tests of agents that decode only the contacts).
+    """
+    contacts_m = np.reshape(np.asarray(contacts_m, dtype=float), (-1, 3))
+    contacts, mask = encode_contacts(contacts_m, workspace, max_contacts)
+    n = workspace.query_grid_n
+    maps = np.zeros((2, n, n), dtype=np.uint8)
+    if reconstruction_m is not None:
+        height = np.clip(reconstruction_m / workspace.height_m, 0.0, 1.0)
+        maps[0] = np.rint(255.0 * height).reshape(n, n).astype(np.uint8)
+    maps[1].flat[nearest_query_indices(contacts_m[:, :2], workspace)] = 255
+    budget = np.array([1.0 - len(contacts_m) / max_contacts], dtype=np.float32)
+    return {"contacts": contacts, "contact_mask": mask, "maps": maps, "budget_left": budget}
+
+
+def nearest_query_indices(xy_m: np.ndarray, workspace: Workspace) -> np.ndarray:
+    """The index (x-major, i * N + j) of the query point nearest to each point of ``xy_m`` (k, 2) [m], shape (k,)."""
+    n = workspace.query_grid_n
+    i = np.clip(np.rint(xy_m[:, 0] / workspace.size_x_m * (n - 1)), 0, n - 1).astype(np.int64)
+    j = np.clip(np.rint(xy_m[:, 1] / workspace.size_y_m * (n - 1)), 0, n - 1).astype(np.int64)
+    return i * n + j
 
 
 def encode_contacts(contacts_m: np.ndarray, workspace: Workspace, max_contacts: int) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ from agents.gpc import (
     margin_confidence,
     scheduled_band_count,
 )
-from tactile_env.observation import decode_contacts, encode_contacts, observation_space
+from tactile_env.observation import build_observation, decode_contacts, observation_space
 from tactile_env.workspace import Workspace
 
 WORKSPACE = Workspace()
@@ -49,15 +49,7 @@ def distance_to_box_edge_m(xy_m: np.ndarray) -> float:
 
 
 def observation(contacts_m: np.ndarray, max_contacts: int = MAX_CONTACTS) -> dict[str, np.ndarray]:
-    encoded, mask = encode_contacts(np.reshape(contacts_m, (-1, 3)), WORKSPACE, max_contacts)
-    n = WORKSPACE.query_grid_n
-    budget_left = np.array([1.0 - len(contacts_m) / max_contacts], dtype=np.float32)
-    return {
-        "contacts": encoded,
-        "contact_mask": mask,
-        "maps": np.zeros((2, n, n), np.uint8),
-        "budget_left": budget_left,
-    }
+    return build_observation(contacts_m, WORKSPACE, max_contacts)
 
 
 def explore_box(agent: agents.Agent, n_contacts: int) -> tuple[np.ndarray, np.ndarray]:

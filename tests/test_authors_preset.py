@@ -7,7 +7,7 @@ import pytest
 
 import agents
 from agents.gpc import authors_confidence, authors_start_band
-from tactile_env.observation import encode_contacts
+from tactile_env.observation import build_observation
 from tactile_env.surface_estimate import table_prior_xy_m
 from tactile_env.workspace import Workspace
 
@@ -66,18 +66,9 @@ def test_binary_authors_confidence_is_the_min_max_magnitude_of_the_one_column() 
 def test_the_first_waypoint_is_the_centre_then_the_model_decides() -> None:
     agent = agents.make("gpc", WORKSPACE, preset="authors_code", seed=0)
     agent.reset()
-    encoded, mask = encode_contacts(np.zeros((0, 3)), WORKSPACE, 150)
-    obs = {
-        "contacts": encoded,
-        "contact_mask": mask,
-        "maps": np.zeros((2, 80, 80), np.uint8),
-        "budget_left": np.ones(1, np.float32),
-    }
-    action, _ = agent.predict(obs)
+    action, _ = agent.predict(build_observation(np.zeros((0, 3)), WORKSPACE, 150))
     np.testing.assert_allclose(WORKSPACE.action_to_xy_m(action), 0.5 * WORKSPACE.high_xy_m, atol=1e-6)
-    contact = np.array([[0.065, 0.05, 0.02]])
-    encoded, mask = encode_contacts(contact, WORKSPACE, 150)
-    agent.predict({**obs, "contacts": encoded, "contact_mask": mask})
+    agent.predict(build_observation(np.array([[0.065, 0.05, 0.02]]), WORKSPACE, 150))
     # one contact plus the 316 border sites of addPaddingPoints: a binary classifier already
     assert len(agent.gp_.eigen.x_m) == 316 + 1
     assert agent.classifier_ is not None and list(agent.classes_) == [0, 1]

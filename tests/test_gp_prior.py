@@ -8,7 +8,7 @@ import pytest
 import agents
 from agents.gp import HoldoutCV, squared_loss
 from agents.gpr import GP_PRIOR_SITES_PER_SIDE
-from tactile_env.observation import encode_contacts
+from tactile_env.observation import build_observation
 from tactile_env.surface_estimate import table_prior_xy_m
 from tactile_env.workspace import Workspace
 
@@ -25,15 +25,8 @@ def explore(agent: agents.Agent, n_contacts: int) -> np.ndarray:
     """The agent's waypoints (n_contacts, 2) [m] on the box, contacts at the waypoints."""
     agent.reset()
     contacts = np.zeros((0, 3))
-    for k in range(n_contacts):
-        encoded, mask = encode_contacts(contacts, WORKSPACE, 150)
-        obs = {
-            "contacts": encoded,
-            "contact_mask": mask,
-            "maps": np.zeros((2, 80, 80), np.uint8),
-            "budget_left": np.array([1.0 - k / 150], np.float32),
-        }
-        action, _ = agent.predict(obs)
+    for _ in range(n_contacts):
+        action, _ = agent.predict(build_observation(contacts, WORKSPACE, 150))
         xy_m = WORKSPACE.action_to_xy_m(action)
         contacts = np.vstack([contacts, [xy_m[0], xy_m[1], box_height_m(xy_m)]])
     return contacts[:, :2]
