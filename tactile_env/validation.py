@@ -64,10 +64,17 @@ def integer_argument(minimum: int | None = None, maximum: int | None = None) -> 
     """An argparse ``type`` for integers in [minimum, maximum]; a bad value is a usage error."""
 
     def parse(text: str) -> int:
+        # Step counts are often written 1e5 or 100_000: a float literal is taken if it is a whole number.
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be {_integer_range(minimum, maximum)}, got {text!r}") from None
+            try:
+                number = float(text)
+            except ValueError:
+                number = math.nan
+            if not number.is_integer():
+                raise argparse.ArgumentTypeError(f"must be {_integer_range(minimum, maximum)}, got {text!r}") from None
+            value = int(number)
         if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
             raise argparse.ArgumentTypeError(f"must be {_integer_range(minimum, maximum)}, got {text!r}")
         return value
