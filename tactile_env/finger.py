@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from tactile_env.bounded_cache import BoundedCache
 from tactile_env.sim import OBJECT_NAME, ContactPoint, Simulation
 from tactile_env.workspace import Workspace
 
@@ -48,8 +49,9 @@ TAXEL_MAX = 250.0
 #: fingertip frame is at detection (what a robot's forward kinematics give).
 CONTACT_REPORTS: tuple[str, ...] = ("surface", "fingertip")
 N_TAXELS = 12
-_SURFACE_CACHE: dict[tuple, tuple[float, np.ndarray]] = {}
-_SURFACE_CACHE_LIMIT = 64  # about 0.6 MB each; matches the ground-truth cache
+#: The scenes' ray-cast surfaces, (origin [m], heights [m]), by scene: about 0.6 MB each, and as
+#: many as the benchmark scans kept in memory.
+_SURFACE_CACHE: BoundedCache[tuple, tuple[float, np.ndarray]] = BoundedCache(64)
 
 
 @dataclass(frozen=True)
@@ -208,8 +210,9 @@ class Finger:
         cache_key = (
             None if scene_key is None else (scene_key, self.ENVELOPE_CELL_M, self.workspace, self.config.semi_axes_m)
         )
-        if cache_key is not None and cache_key in _SURFACE_CACHE:
-            self._origin_m, self._surface_m = _SURFACE_CACHE[cache_key]
+        cached = None if cache_key is None else _SURFACE_CACHE.get(cache_key)
+        if cached is not None:
+            self._origin_m, self._surface_m = cached
             return
         a, b = self.config.semi_axes_m
         cell = self.ENVELOPE_CELL_M
@@ -230,9 +233,7 @@ class Finger:
             [padded[1 + di : 1 + di + nx, 1 + dj : 1 + dj + ny] for di in (-1, 0, 1) for dj in (-1, 0, 1)], axis=0
         )
         if cache_key is not None:
-            if len(_SURFACE_CACHE) >= _SURFACE_CACHE_LIMIT:
-                _SURFACE_CACHE.pop(next(iter(_SURFACE_CACHE)))
-            _SURFACE_CACHE[cache_key] = (self._origin_m, self._surface_m)
+            _SURFACE_CACHE.put(cache_key, (self._origin_m, self._surface_m))
 
     def first_touch_estimate_m(self, xy_m: np.ndarray) -> float:
         """Height of the pad's lowest point when a vertical descent at ``xy_m`` first touches, from the rays [m].

@@ -41,9 +41,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import threading
 import warnings
-from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,6 +51,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from tactile_env import disk_cache
+from tactile_env.bounded_cache import BoundedCache
 from tactile_env.disk_cache import default_cache_dir
 from tactile_env.finger import CONTACT_REPORTS, Finger, FingerConfig
 from tactile_env.object_source import ObjectSource
@@ -63,9 +62,7 @@ from tactile_env.workspace import Workspace, scan_grid_xy_m
 
 GROUND_TRUTH_VERSION = 3  # bump when the tapping or the interpolation changes what is stored, or it was wrong
 _FILE_GLOB = "ground_truth_*.npz"
-_MEMORY_CACHE: OrderedDict[str, GroundTruth] = OrderedDict()  # least recently used first
-_MEMORY_CACHE_LIMIT = 64
-_MEMORY_CACHE_LOCK = threading.Lock()
+_MEMORY_CACHE: BoundedCache[str, GroundTruth] = BoundedCache(64)  # scans by cache key, about 0.1 MB each
 #: The smallest and largest spacing of the benchmark scan's grid [m].
 SPACING_RANGE_M = (0.0005, 0.02)
 #: The env arguments that change an object's benchmark surface, as :func:`scan_object_spec` takes them.
@@ -268,21 +265,15 @@ def _cached_scan(
     limit_bytes: int,
 ) -> GroundTruth:
     """The scan stored under ``key``, in memory or in ``cache_dir``; else ``scan()``, stored in both."""
-    with _MEMORY_CACHE_LOCK:
-        truth = _MEMORY_CACHE.get(key)
-        if truth is not None:
-            _MEMORY_CACHE.move_to_end(key)
-            return truth
+    truth = _MEMORY_CACHE.get(key)
+    if truth is not None:
+        return truth
     path = cache_dir / f"ground_truth_{key}.npz"
     truth = _load(path, workspace, spacing_m)
     if truth is None:
         truth = scan()
         _store(path, truth, limit_bytes)
-    with _MEMORY_CACHE_LOCK:
-        _MEMORY_CACHE[key] = truth
-        _MEMORY_CACHE.move_to_end(key)
-        while len(_MEMORY_CACHE) > _MEMORY_CACHE_LIMIT:
-            _MEMORY_CACHE.popitem(last=False)
+    _MEMORY_CACHE.put(key, truth)
     return truth
 
 
@@ -301,8 +292,7 @@ def clear_cache(cache_dir: Path | None = None) -> int:
     Args:
         cache_dir: disk cache folder; None for :func:`default_cache_dir`.
     """
-    with _MEMORY_CACHE_LOCK:
-        _MEMORY_CACHE.clear()
+    _MEMORY_CACHE.clear()
     return disk_cache.remove_files(cache_dir or default_cache_dir(), _FILE_GLOB)
 
 

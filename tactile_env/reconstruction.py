@@ -48,8 +48,15 @@ import hashlib
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
+from tactile_env.bounded_cache import BoundedCache
+
 DUPLICATE_TOLERANCE_M = 1e-9
-_BASE_STATE_CACHE: dict[str, tuple] = {}
+#: Base states (query tree, triangulation, values of the base sites alone) by a hash of the query
+#: grid and base sites. A process meets one per workspace, since every env and oracle of a
+#: workspace pads with the same table prior; 16 (about 0.3 MB each, mostly the 80 x 80 query
+#: grid's tree) leaves room for the few workspaces a process uses (a benchmark one, a test suite
+#: a handful), while a stream of ever new workspaces can no longer grow it without bound.
+_BASE_STATE_CACHE: BoundedCache[str, tuple] = BoundedCache(16)
 
 
 def natural_neighbour(
@@ -153,9 +160,11 @@ class IncrementalNaturalNeighbour:
         self._count = np.ones(len(self._base_z))
         # Every env of a process starts from the same base state: build it once.
         key = hashlib.sha1(b"".join(np.ascontiguousarray(a).tobytes() for a in (query_xy, base_xy, base_z))).hexdigest()
-        if key not in _BASE_STATE_CACHE:
-            _BASE_STATE_CACHE[key] = self._base_state_for()
-        self._base_state = _BASE_STATE_CACHE[key]
+        base_state = _BASE_STATE_CACHE.get(key)
+        if base_state is None:
+            base_state = self._base_state_for()
+            _BASE_STATE_CACHE.put(key, base_state)
+        self._base_state = base_state
         self.reset()
 
     def _base_state_for(self) -> tuple:

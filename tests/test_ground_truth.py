@@ -11,6 +11,7 @@ import pytest
 
 from tactile_env import disk_cache
 from tactile_env import ground_truth as gt
+from tactile_env.bounded_cache import BoundedCache
 from tactile_env.env import TactileExploreEnv
 from tactile_env.finger import Finger, FingerConfig
 from tactile_env.objects import make_object
@@ -321,10 +322,10 @@ def test_cache_info_and_clear_cache(tmp_path, monkeypatch, scene):
 def test_the_memory_cache_drops_the_least_recently_used_scan(tmp_path, monkeypatch, scene):
     finger, _ = scene
     monkeypatch.setattr(gt, "compute_ground_truth", _fake_scan)
-    monkeypatch.setattr(gt, "_MEMORY_CACHE_LIMIT", 3)
+    monkeypatch.setattr(gt, "_MEMORY_CACHE", BoundedCache(3))
     for name in ("a", "b", "c", "a", "d"):
         gt.ground_truth(finger, name, spacing_m=FAKE_SPACING_M, cache_dir=tmp_path)
-    assert list(gt._MEMORY_CACHE) == [_key(name, finger, FAKE_SPACING_M) for name in ("c", "a", "d")]
+    assert gt._MEMORY_CACHE.keys() == [_key(name, finger, FAKE_SPACING_M) for name in ("c", "a", "d")]
 
 
 def test_default_cache_dir_follows_the_environment(monkeypatch, tmp_path):
