@@ -273,7 +273,7 @@ def run_episode(spec: RunSpec) -> list[dict[str, Any]]:
             agent = AgentSpec.parse(spec.agent).make(env, spec.seed)
             observation, info = env.reset(seed=spec.seed)
             agent.reset()
-            start_rmse = info["rmse"]
+            start_rmse_mm = info["start_rmse_mm"]
             rows = []
             for step in range(1, spec.contacts + 1):
                 started = time.perf_counter()
@@ -283,11 +283,11 @@ def run_episode(spec: RunSpec) -> list[dict[str, Any]]:
                 rows.append(
                     {
                         "object": spec.object, "agent": spec.agent, "run": spec.run, "seed": spec.seed, "step": step,
-                        "x": info["contact"][0], "y": info["contact"][1], "z": info["contact"][2],
-                        "rmse_mm": info["rmse"], "start_rmse_mm": start_rmse, "on_object": int(info["on_object"]),
-                        "taps": info["taps"], "robot_time_s": info["robot_time"],
-                        "total_robot_time_s": info["total_robot_time"], "decision_ms": decision_ms,
-                        "waypoint_x": info["waypoint"][0], "waypoint_y": info["waypoint"][1],
+                        "x": info["contact_m"][0], "y": info["contact_m"][1], "z": info["contact_m"][2],
+                        "rmse_mm": info["rmse_mm"], "start_rmse_mm": start_rmse_mm,
+                        "on_object": int(info["on_object"]), "taps": info["taps"], "robot_time_s": info["robot_time_s"],
+                        "total_robot_time_s": info["total_robot_time_s"], "decision_ms": decision_ms,
+                        "waypoint_x": info["waypoint_m"][0], "waypoint_y": info["waypoint_m"][1],
                     }
                 )  # fmt: skip
             return rows

@@ -38,11 +38,11 @@ def run_and_show(agent_spec: AgentSpec, object_spec: str, contacts: int, seed: i
         for step in range(1, contacts + 1):
             action, _ = agent.predict(observation)
             if video and (step % frame_every == 0 or step == 1):
-                frames.append(_frame(env, agent, env.action_to_xy_m(action), step - 1, info["rmse"]))
+                frames.append(_frame(env, agent, env.action_to_xy_m(action), step - 1, info["rmse_mm"]))
             observation, _, _, _, info = env.step(action)
-            rows.append({"step": step, "rmse_mm": info["rmse"], "on_object": info["on_object"]})
+            rows.append({"step": step, "rmse_mm": info["rmse_mm"], "on_object": info["on_object"]})
         if video:
-            frames.append(_frame(env, agent, None, contacts, info["rmse"]))
+            frames.append(_frame(env, agent, None, contacts, info["rmse_mm"]))
             _write_gif(frames, Path(video))
     finally:
         env.close()
