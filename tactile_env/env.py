@@ -23,7 +23,7 @@ MAX_CONTACTS_LIMIT = 10_000  # the observation and the buffers grow with it (10*
 IMAGE_SIZE_PX_RANGE = (16, 4096)  # smallest and largest side of the rgb_array image [px]
 
 
-class TactileExploreEnv(gym.Env, EzPickle):
+class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
     """Active tactile exploration of an object's surface (Jamali et al. 2016).
 
     ## Description
@@ -50,8 +50,27 @@ class TactileExploreEnv(gym.Env, EzPickle):
 
     ## Rewards
     The RMSE reduction of the step, ``rmse_before - rmse_after`` in millimetres, both
-    evaluated on the 80 x 80 query grid. The episode's rewards sum to the start RMSE minus
-    the final RMSE.
+    evaluated on the 80 x 80 query grid (:class:`tactile_env.surface_estimate.SurfaceEstimate`).
+    The episode's rewards sum to the start RMSE minus the final RMSE.
+
+    ## Info
+    ``reset`` and ``step`` return, with units in the key names:
+
+    - ``rmse_mm``: the RMSE of the reconstruction against the benchmark surface [mm];
+      ``start_rmse_mm``: the RMSE at the reset, the flat table's [mm];
+    - ``total_robot_time_s``: robot time of the episode so far [s]; ``n_contacts``;
+    - ``reset`` only: ``object``, the name of the episode's object (procedural and posed ones
+      name their shape and pose);
+    - ``step`` only: ``rmse_before_mm``, the RMSE before the step [mm]; ``contact_m``, the
+      contact (x, y, z) [m] as ``contact_report`` says, noise included; ``waypoint_m``, the
+      waypoint (x, y) [m] after clipping; ``action_clipped``; ``on_object``, whether the tap met
+      the object (not the table); ``taps``, the finger's extensions for this contact;
+      ``robot_time_s``, robot time of this contact [s]; ``total_taps``; ``taxels``, the 12 taxel
+      values (0 to 250, noise included); ``force_n``, the force estimated from them [N].
+
+    The keys of v0's first release, without units, stay for one more release with the same
+    values: ``rmse`` (= ``rmse_mm``), ``start_rmse``, ``rmse_before``, ``total_robot_time``,
+    ``robot_time``, ``contact``, ``waypoint``, ``force``.
 
     ## Starting State
     No contacts; the reconstruction is the flat table (z = 0), whose RMSE is the episode's
@@ -99,7 +118,12 @@ class TactileExploreEnv(gym.Env, EzPickle):
 
     ## Version History
     - v0: initial version. Later additions keep v0's observations and rewards for the same
-      arguments: ``contact_report`` (its default is v0's contacts), the argument checks, copies.
+      arguments: ``contact_report`` (its default is v0's contacts), the argument checks, copies,
+      and info keys with units (``rmse_mm``, ``start_rmse_mm``, ``rmse_before_mm``,
+      ``robot_time_s``, ``total_robot_time_s``, ``contact_m``, ``waypoint_m``, ``force_n``); the
+      unit-less keys they replace (``rmse``, ``start_rmse``, ``rmse_before``, ``robot_time``,
+      ``total_robot_time``, ``contact``, ``waypoint``, ``force``) are kept for one release, then
+      removed.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
@@ -204,7 +228,22 @@ class TactileExploreEnv(gym.Env, EzPickle):
 
     # -- gymnasium API -----------------------------------------------------------------------
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Start an episode: the object drawn (and posed) from the env's RNG, no contacts.
+
+        Args:
+            seed: seeds the env's RNG (Gymnasium's ``np_random``) when given.
+            options: ``{"object": spec}`` changes the object from this episode on (a spec as the
+                ``object`` argument takes); no other option is known.
+
+        Returns:
+            The first observation and the info dict (class docstring, Info).
+
+        Raises:
+            ValueError: an unknown option, or a bad object spec (as at construction).
+        """
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = set(options) - {"object"}
@@ -233,15 +272,32 @@ class TactileExploreEnv(gym.Env, EzPickle):
         self._simulation.clear_contacts()
         self._has_reset = True
         info = {
-            "rmse": self._estimate.rmse_mm,
-            "start_rmse": self._start_rmse_mm,
+            "rmse_mm": self._start_rmse_mm,
+            "start_rmse_mm": self._start_rmse_mm,
             "object": mesh.name,
             "n_contacts": 0,
+            "total_robot_time_s": 0.0,
+            # v0's first keys, without units, for one more release
+            "rmse": self._start_rmse_mm,
+            "start_rmse": self._start_rmse_mm,
             "total_robot_time": 0.0,
         }
         return self._observation(), info
 
-    def step(self, action):
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """Tap at the action's waypoint until a contact, add the contact to the reconstruction.
+
+        Args:
+            action: the waypoint, shape (2,) in [-1, 1] (clipped there); see Action Space.
+
+        Returns:
+            observation, reward (the RMSE reduction [mm]), terminated (always False), truncated
+            (the budget of ``max_contacts`` spent) and the info dict (class docstring, Info).
+
+        Raises:
+            RuntimeError: before the first reset, or after the episode's last contact.
+            ValueError: an action of another shape, or not finite.
+        """
         if not self._has_reset:
             raise RuntimeError("call reset() before step()")
         if len(self._contacts_m) >= self.max_contacts:
@@ -264,27 +320,43 @@ class TactileExploreEnv(gym.Env, EzPickle):
         self._total_robot_time_s += result.robot_time_s
         self._total_taps += result.taps
         truncated = len(self._contacts_m) >= self.max_contacts
+        rmse_after_mm = self._estimate.rmse_mm
         info = {
-            "rmse": self._estimate.rmse_mm,
+            "rmse_mm": rmse_after_mm,
+            "rmse_before_mm": rmse_before_mm,
+            "start_rmse_mm": self._start_rmse_mm,
+            "contact_m": contact_m.copy(),
+            "waypoint_m": waypoint_m.copy(),
+            "action_clipped": bool(np.any(clipped_action != action)),
+            "on_object": result.on_object,
+            "taps": result.taps,
+            "robot_time_s": result.robot_time_s,
+            "total_robot_time_s": self._total_robot_time_s,
+            "total_taps": self._total_taps,
+            "taxels": taxels,
+            "force_n": result.force_n,
+            "n_contacts": len(self._contacts_m),
+            # v0's first keys, without units, for one more release
+            "rmse": rmse_after_mm,
             "rmse_before": rmse_before_mm,
             "start_rmse": self._start_rmse_mm,
             "contact": contact_m.copy(),
             "waypoint": waypoint_m,
-            "action_clipped": bool(np.any(clipped_action != action)),
-            "on_object": result.on_object,
-            "taps": result.taps,
             "robot_time": result.robot_time_s,
             "total_robot_time": self._total_robot_time_s,
-            "total_taps": self._total_taps,
-            "taxels": taxels,
             "force": result.force_n,
-            "n_contacts": len(self._contacts_m),
         }
         if self.render_mode == "human":
             self._simulation.show_contacts(self._contacts_m, self._on_object)
         return self._observation(), float(reward), False, truncated, info
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
+        """The scene with the contacts drawn (red on the object, blue on the table).
+
+        Returns:
+            With ``render_mode="rgb_array"`` an RGB image (image_size_px, image_size_px, 3) uint8;
+            None otherwise (``"human"`` draws into the GUI; no render mode warns).
+        """
         if self.render_mode is None:
             gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
             return None
@@ -295,6 +367,7 @@ class TactileExploreEnv(gym.Env, EzPickle):
         return None
 
     def close(self) -> None:
+        """Disconnect the physics server; safe to call more than once."""
         simulation = getattr(self, "_simulation", None)
         if simulation is not None:
             simulation.close()

@@ -26,7 +26,7 @@ def test_fingertip_contacts_lie_at_the_waypoint_and_surface_ones_may_not(envs) -
         actions = [np.array([-1.0, -1.0]), np.array([0.0, 0.0]), np.array([0.3, -0.2])]
         infos[report] = [env.step(action.astype(np.float32))[4] for action in actions]
     for info in infos["fingertip"]:
-        np.testing.assert_allclose(info["contact"][:2], info["waypoint"], atol=1e-12)
+        np.testing.assert_allclose(info["contact_m"][:2], info["waypoint_m"], atol=1e-12)
     # the same taps: the heights agree within the pad's press depth
     for surface, fingertip in zip(infos["surface"], infos["fingertip"], strict=True):
         assert abs(surface["contact"][2] - fingertip["contact"][2]) < 0.0035

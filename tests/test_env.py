@@ -111,8 +111,8 @@ def test_observations_stay_in_their_space_and_the_episode_truncates():
         total_reward += reward
         assert int(observation["contact_mask"].sum()) == step + 1
     # The rewards telescope: their sum is the start RMSE minus the final RMSE.
-    assert total_reward == pytest.approx(info["start_rmse"] - info["rmse"], abs=1e-9)
-    for key in ("rmse", "contact", "waypoint", "on_object", "taps", "robot_time", "taxels"):
+    assert total_reward == pytest.approx(info["start_rmse_mm"] - info["rmse_mm"], abs=1e-9)
+    for key in ("rmse_mm", "contact_m", "waypoint_m", "on_object", "taps", "robot_time_s", "taxels", "force_n"):
         assert key in info
     assert info["taxels"].shape == (12,) and np.all((info["taxels"] >= 0) & (info["taxels"] <= 250))
     with pytest.raises(RuntimeError, match="reset"):
@@ -120,12 +120,40 @@ def test_observations_stay_in_their_space_and_the_episode_truncates():
     env.close()
 
 
+#: The info keys of v0's first release, without units, and the keys with units that replace them.
+UNIT_LESS_INFO_KEYS = {
+    "rmse": "rmse_mm",
+    "start_rmse": "start_rmse_mm",
+    "rmse_before": "rmse_before_mm",
+    "robot_time": "robot_time_s",
+    "total_robot_time": "total_robot_time_s",
+    "contact": "contact_m",
+    "waypoint": "waypoint_m",
+    "force": "force_n",
+}
+
+
+def test_the_unit_less_info_keys_stay_for_a_release_with_the_values_of_the_keys_with_units():
+    env = TactileExploreEnv(object="block", max_contacts=3, contact_noise_m=0.001)
+    infos = [env.reset(seed=0)[1]] + [env.step(env.action_space.sample())[-1] for _ in range(3)]
+    for info in infos:
+        shown = {old: new for old, new in UNIT_LESS_INFO_KEYS.items() if new in info}
+        assert set(shown) == {old for old in UNIT_LESS_INFO_KEYS if old in info}
+        for old, new in shown.items():
+            np.testing.assert_array_equal(info[old], info[new], err_msg=old)
+    assert len([old for old in UNIT_LESS_INFO_KEYS if old in infos[0]]) == 3
+    assert all(old in infos[-1] for old in UNIT_LESS_INFO_KEYS)
+    infos[-1]["contact_m"][0] = -1.0  # each key holds its own copy
+    assert infos[-1]["contact"][0] != -1.0
+    env.close()
+
+
 def test_start_rmse_is_that_of_the_flat_table():
     env = TactileExploreEnv(object="arch")
     _, info = env.reset(seed=0)
     truth = env.truth.surface_m
-    assert info["rmse"] == pytest.approx(np.sqrt(np.mean(truth**2)) * 1000.0)
-    assert info["rmse"] > 5.0
+    assert info["rmse_mm"] == pytest.approx(np.sqrt(np.mean(truth**2)) * 1000.0)
+    assert info["rmse_mm"] > 5.0
     env.close()
 
 
@@ -137,7 +165,7 @@ def test_action_mapping_and_clipping():
     env.reset(seed=0)
     *_, info = env.step(np.array([3.0, -0.5], dtype=np.float32))
     assert info["action_clipped"]
-    np.testing.assert_allclose(info["waypoint"], [0.13, 0.025])
+    np.testing.assert_allclose(info["waypoint_m"], [0.13, 0.025])
     *_, info = env.step(np.array([0.5, -0.5], dtype=np.float32))
     assert not info["action_clipped"]
     for bad in ([np.nan, 0.0], [0.0, np.inf]):
@@ -164,15 +192,15 @@ def test_contacts_on_known_surfaces_lie_on_them(tmp_path):
     assert top_m == pytest.approx(0.020, abs=1e-6)
     on_top = env.xy_m_to_action(np.array([0.065, 0.05]))
     *_, info = env.step(on_top)
-    assert info["on_object"] and abs(info["contact"][2] - top_m) < 0.0005
+    assert info["on_object"] and abs(info["contact_m"][2] - top_m) < 0.0005
     assert info["taps"] == 2  # 40 mm to descend with 20 mm extensions
     *_, info = env.step(env.xy_m_to_action(np.array([0.01, 0.01])))
-    assert not info["on_object"] and abs(info["contact"][2]) < 0.0005
+    assert not info["on_object"] and abs(info["contact_m"][2]) < 0.0005
     assert info["taps"] == 3
-    np.testing.assert_allclose(info["contact"][:2], [0.01, 0.01], atol=0.0005)
+    np.testing.assert_allclose(info["contact_m"][:2], [0.01, 0.01], atol=0.0005)
     # Beside the box's edge the pad meets the edge, not the waypoint: the contact is on the box.
     *_, info = env.step(env.xy_m_to_action(np.array([0.065 - 0.020 - 0.003, 0.05])))
-    assert info["on_object"] and info["contact"][0] == pytest.approx(0.045, abs=0.0005)
+    assert info["on_object"] and info["contact_m"][0] == pytest.approx(0.045, abs=0.0005)
     env.close()
 
 
@@ -189,7 +217,7 @@ def test_contacts_on_a_slope_lie_on_the_plane(tmp_path):
     env.reset(seed=0)
     for x_m in (0.045, 0.06, 0.075):
         *_, info = env.step(env.xy_m_to_action(np.array([x_m, 0.05])))
-        contact = info["contact"]
+        contact = info["contact_m"]
         assert info["on_object"]
         assert abs(contact[2] - 0.030 * (1 - (contact[0] - 0.030) / 0.060)) < 0.0005
         # On a slope the pad touches uphill of the waypoint, not under it.
@@ -201,9 +229,9 @@ def test_contacts_on_a_slope_lie_on_the_plane(tmp_path):
 def test_every_builtin_object_gives_an_episode(name):
     env = gym.make("TactileExplore-v0", object=name, max_contacts=10)
     _, info = env.reset(seed=0)
-    assert info["rmse"] > 3.0
+    assert info["rmse_mm"] > 3.0
     rewards = [env.step(env.action_space.sample())[1] for _ in range(10)]
-    assert env.unwrapped.rmse < info["rmse"]
+    assert env.unwrapped.rmse < info["rmse_mm"]
     assert np.isfinite(rewards).all()
     # The benchmark scan hits the object where the object is.
     assert env.unwrapped.truth.grid_on_object.any() and not env.unwrapped.truth.grid_on_object.all()
@@ -440,7 +468,7 @@ def test_more_than_two_servers_of_mesh_files_are_each_tapped_as_themselves(tmp_p
         env.reset(seed=0, options={"object": path})
         *_, info = env.step(np.zeros(2, dtype=np.float32))  # the workspace centre, on the box
         assert info["on_object"]
-        tapped_m.append(info["contact"][2])
+        tapped_m.append(info["contact_m"][2])
     env.close()
     np.testing.assert_allclose(tapped_m, heights_m, atol=1e-6)
 

@@ -13,7 +13,7 @@ def _final_rmse(env, agent, seed, contacts):
     for _ in range(contacts):
         action, _ = agent.predict(observation)
         observation, _, _, _, info = env.step(action)
-    return info["rmse"]
+    return info["rmse_mm"]
 
 
 def test_oracle_beats_the_fixed_agents_on_a_small_case():
