@@ -7,8 +7,9 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from agents.base import Agent, check_integer
+from agents.base import Agent
 from tactile_env.surface_estimate import SurfaceEstimate
+from tactile_env.validation import check_integer
 from tactile_env.workspace import scan_grid_xy_m
 
 

@@ -28,6 +28,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
+from tactile_env.validation import check_integer
+
 DEFAULT_MAX_BYTES = 1_000_000_000  # 1 GB: about 9,400 benchmark scans (0.106 MB each at 2.5 mm)
 MAX_BYTES_VARIABLE = "TACTILE_ENV_CACHE_MAX_BYTES"
 DIR_VARIABLE = "TACTILE_ENV_CACHE_DIR"
@@ -43,15 +45,10 @@ def max_bytes(value: int | None = None) -> int:
     """The cache's size limit [bytes]: ``value`` if given, else ``$TACTILE_ENV_CACHE_MAX_BYTES``, else 1 GB.
 
     Raises:
-        TypeError: ``value`` is not an integer.
         ValueError: ``value`` or the environment variable is not a non-negative whole number of bytes.
     """
     if value is not None:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise TypeError(f"the cache size limit must be an integer number of bytes, got {value!r}")
-        if value < 0:
-            raise ValueError(f"the cache size limit must be >= 0 bytes, got {value!r}")
-        return value
+        return check_integer("the cache size limit [bytes]", value, 0)
     configured = os.environ.get(MAX_BYTES_VARIABLE)
     if configured is None:
         return DEFAULT_MAX_BYTES

@@ -33,7 +33,6 @@ return at ``move_speed_m_s``, and every extension and retraction at ``tap_speed_
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +40,7 @@ from scipy.spatial import ConvexHull
 
 from tactile_env.bounded_cache import BoundedCache
 from tactile_env.sim import OBJECT_NAME, ContactPoint, Simulation
+from tactile_env.validation import check_choice, check_number
 from tactile_env.workspace import Workspace
 
 TAXEL_MAX = 250.0
@@ -81,9 +81,7 @@ class FingerConfig:
             "move_speed_m_s", "contact_tolerance_m",
         )  # fmt: skip
         for name in positive:
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"FingerConfig.{name} must be a positive finite number, got {value!r}")
+            check_number(f"FingerConfig.{name}", getattr(self, name), strictly_positive=True)
         if len(self.taxel_u_m) * len(self.taxel_v_m) != N_TAXELS:
             raise ValueError(
                 f"the taxel lattice must hold {N_TAXELS} taxels, got {len(self.taxel_u_m)} x {len(self.taxel_v_m)}"
@@ -167,8 +165,7 @@ class TapResult:
 
     def reported_m(self, contact_report: str) -> np.ndarray:
         """The contact position as the agent is told it, (x, y, z) [m]: see :data:`CONTACT_REPORTS`."""
-        if contact_report not in CONTACT_REPORTS:
-            raise ValueError(f"contact_report must be one of {list(CONTACT_REPORTS)}, got {contact_report!r}")
+        check_choice("contact_report", contact_report, CONTACT_REPORTS)
         return self.contact_m if contact_report == "surface" else self.fingertip_m
 
 

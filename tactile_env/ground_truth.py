@@ -147,7 +147,7 @@ def ground_truth(
             episode's contacts are reported, so that it stays "the best the robot can do".
 
     Raises:
-        ValueError, TypeError: ``cache_max_bytes`` or ``$TACTILE_ENV_CACHE_MAX_BYTES`` is not a
+        ValueError: ``cache_max_bytes`` or ``$TACTILE_ENV_CACHE_MAX_BYTES`` is not a
             non-negative integer (checked before any scan, so a bad setting costs nothing).
     """
     limit_bytes = disk_cache.max_bytes(cache_max_bytes)

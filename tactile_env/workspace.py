@@ -11,6 +11,8 @@ from functools import cached_property
 
 import numpy as np
 
+from tactile_env.validation import check_integer, check_number
+
 
 @dataclass(frozen=True)
 class Workspace:
@@ -30,11 +32,8 @@ class Workspace:
 
     def __post_init__(self) -> None:
         for name in ("size_x_m", "size_y_m", "height_m"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0.0:
-                raise ValueError(f"Workspace.{name} must be a positive finite length in metres, got {value!r}")
-        if int(self.query_grid_n) != self.query_grid_n or self.query_grid_n < 2:
-            raise ValueError(f"Workspace.query_grid_n must be an integer >= 2, got {self.query_grid_n!r}")
+            check_number(f"Workspace.{name}", getattr(self, name), strictly_positive=True, unit="m")
+        check_integer("Workspace.query_grid_n", self.query_grid_n, 2)
 
     @property
     def low_xy_m(self) -> np.ndarray:

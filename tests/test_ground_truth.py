@@ -286,9 +286,9 @@ def test_a_bad_cache_bound_in_the_environment_is_refused_before_any_scan(tmp_pat
         gt.cache_info(tmp_path)
 
 
-@pytest.mark.parametrize(("value", "error"), [(-1, ValueError), (1.5, TypeError), (True, TypeError), ("9", TypeError)])
-def test_a_bad_cache_bound_argument_is_refused(value, error):
-    with pytest.raises(error, match="cache size limit"):
+@pytest.mark.parametrize("value", [-1, 1.5, True, "9"])
+def test_a_bad_cache_bound_argument_is_refused(value):
+    with pytest.raises(ValueError, match=r"cache size limit \[bytes\] must be an integer >= 0"):
         disk_cache.max_bytes(value)
 
 
