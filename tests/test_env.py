@@ -101,6 +101,7 @@ def test_random_pose_differs_between_seeds_and_repeats_with_a_seed():
 def test_observations_stay_in_their_space_and_the_episode_truncates():
     env = gym.make("TactileExplore-v0", max_contacts=20)
     observation, info = env.reset(seed=0)
+    env.action_space.seed(0)
     assert env.observation_space.contains(observation)
     total_reward = 0.0
     for step in range(20):
@@ -135,6 +136,7 @@ UNIT_LESS_INFO_KEYS = {
 
 def test_the_unit_less_info_keys_stay_for_a_release_with_the_values_of_the_keys_with_units():
     env = TactileExploreEnv(object="block", max_contacts=3, contact_noise_m=0.001)
+    env.action_space.seed(0)
     infos = [env.reset(seed=0)[1]] + [env.step(env.action_space.sample())[-1] for _ in range(3)]
     for info in infos:
         shown = {old: new for old, new in UNIT_LESS_INFO_KEYS.items() if new in info}
@@ -229,6 +231,7 @@ def test_contacts_on_a_slope_lie_on_the_plane(tmp_path):
 def test_every_builtin_object_gives_an_episode(name):
     env = gym.make("TactileExplore-v0", object=name, max_contacts=10)
     _, info = env.reset(seed=0)
+    env.action_space.seed(0)  # reset's seed leaves the action space's own generator unseeded
     assert info["rmse_mm"] > 3.0
     rewards = [env.step(env.action_space.sample())[1] for _ in range(10)]
     assert env.unwrapped.rmse < info["rmse_mm"]
