@@ -192,11 +192,6 @@ class IncrementalNaturalNeighbour:
         """The interpolated surface at the query points, shape (m,). Do not modify."""
         return self._values
 
-    @property
-    def n_sites(self) -> int:
-        """Distinct sites, base sites included."""
-        return len(self._xy)
-
     def add(self, xy: np.ndarray, z: float) -> np.ndarray:
         """Insert one site (x, y) [m] with value z; returns the indices of the queries recomputed."""
         xy = np.asarray(xy, dtype=float).reshape(2)

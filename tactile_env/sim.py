@@ -164,10 +164,6 @@ class Simulation:
         """pybullet's id of this client (for checks that it is disconnected after close)."""
         return self._connected()._client
 
-    @property
-    def is_connected(self) -> bool:
-        return self._client is not None and self._client.isConnected()
-
     def _connected(self) -> bullet_client.BulletClient:
         if self._client is None:
             raise RuntimeError("the simulation is closed")

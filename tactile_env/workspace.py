@@ -72,12 +72,6 @@ class Workspace:
         xy_m = np.asarray(xy_m, dtype=float)
         return 2.0 * (xy_m - self.low_xy_m) / (self.high_xy_m - self.low_xy_m) - 1.0
 
-    def contains_xy(self, xy_m: np.ndarray, tolerance_m: float = 1e-12) -> np.ndarray:
-        """Whether points (..., 2) [m] lie in the workspace rectangle."""
-        xy_m = np.asarray(xy_m, dtype=float)
-        inside = (xy_m >= self.low_xy_m - tolerance_m) & (xy_m <= self.high_xy_m + tolerance_m)
-        return np.all(inside, axis=-1)
-
 
 def scan_grid_xy_m(workspace: Workspace, spacing_m: float) -> np.ndarray:
     """Nodes of the benchmark scan's grid over the workspace, edges included, shape (n, 2) [m], x-major."""
