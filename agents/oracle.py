@@ -19,15 +19,23 @@ class OracleAgent(Agent):
     Its waypoints are the nodes of the benchmark scan (the 2.5 mm grid), because for those the
     scan already holds the contact a tap gives, exactly (taps are deterministic and noise-free
     there). At each step it ranks the nodes by how far the current reconstruction is from their
-    contact's height, tries the ``n_candidates`` worst on its own copy of the reconstruction
-    (the env's state is never touched), and picks the one that lowers the RMSE most. Greedy
+    contact's height, tries the ``n_candidates`` worst on its own surface estimate with
+    :meth:`tactile_env.surface_estimate.SurfaceEstimate.rmse_if_added_mm` (the env's state is
+    never touched), and picks the one that lowers the RMSE most. Greedy
     choices are not provably optimal, so this is a strong reference rather than a strict bound;
     with contact noise or a random pose its predictions are no longer exact.
 
-    Arguments:
+    Args:
         env: the environment (the oracle reads ``env.unwrapped.truth`` at every decision).
         seed: unused (the oracle is deterministic), kept for the common interface.
         n_candidates: how many of the worst-fitting scan nodes are tried per decision.
+
+    Attributes:
+        surface_: the oracle's own :class:`~tactile_env.surface_estimate.SurfaceEstimate` of the
+            contacts it has seen, scored against the env's benchmark surface.
+        n_seen_: how many contacts of the episode ``surface_`` holds.
+        last_maps_: ``"gain_mm"``, the RMSE reduction [mm] of each candidate tried, at its query
+            cell (0 elsewhere).
     """
 
     score_map = "gain_mm"
