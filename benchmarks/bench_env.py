@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -15,9 +17,11 @@ from tactile_env.reconstruction import rmse_mm
 from tactile_env.surface_estimate import reconstruct_m
 
 CHECKPOINTS = (10, 50, 150)
+ResultT = TypeVar("ResultT")
 
 
-def _timed(function, *args):
+def _timed(function: Callable[..., ResultT], *args: Any) -> tuple[ResultT, float]:
+    """``function(*args)`` and the time it took [ms]."""
     start = time.perf_counter()
     result = function(*args)
     return result, 1000.0 * (time.perf_counter() - start)
@@ -30,13 +34,14 @@ def step_breakdown(object_name: str, episodes: int) -> dict[str, dict[int, list[
     after it; the RMSE alone is timed beside it, so the reconstruction's share is the difference.
     """
     parts = ("tap", "estimate", "rmse", "step", "full_recompute")
-    times = {part: {n: [] for n in CHECKPOINTS} for part in parts}
+    times: dict[str, dict[int, list[float]]] = {part: {n: [] for n in CHECKPOINTS} for part in parts}
     env = TactileExploreEnv(object=object_name, max_contacts=max(CHECKPOINTS))
     workspace = env.workspace
     for episode in range(episodes):
         actions = np.random.default_rng(episode).uniform(-1, 1, size=(max(CHECKPOINTS), 2)).astype(np.float32)
         # The parts, called as env.step calls them, on one episode ...
         env.reset(seed=episode)
+        assert env.truth is not None  # scanned by the reset
         finger, estimate, truth = env._finger, env._estimate, env.truth.surface_m
         contacts = []
         for k, action in enumerate(actions, start=1):

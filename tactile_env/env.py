@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -126,7 +126,8 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
       removed.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+    # gym.Env declares metadata an instance attribute, which a ClassVar would contradict
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 4}  # noqa: RUF012
 
     def __init__(
         self,
@@ -203,7 +204,10 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
         self.image_size_px = int(image_size_px)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_space = observation_space(self.workspace, self.max_contacts)
+        # gymnasium types a Dict space as a space of its sub-spaces, not of the observations it holds
+        self.observation_space = cast(
+            "spaces.Space[dict[str, np.ndarray]]", observation_space(self.workspace, self.max_contacts)
+        )
         self._simulation = Simulation.for_workspace(
             self.workspace, gui=render_mode == "human", visuals=render_mode is not None
         )
@@ -261,6 +265,7 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
             )
             self._scene_key = mesh.cache_key()
         self.mesh = mesh
+        assert self.truth is not None  # scanned with the first scene
         self._finger.reset_hand()
         self._estimate.reset()
         self._estimate.benchmark_m = self.truth.surface_m

@@ -119,8 +119,8 @@ class FingerConfig:
 
     def taxel_positions_m(self) -> np.ndarray:
         """The 12 taxels on the pad surface, fingertip frame, shape (12, 3) [m]."""
-        u, v = np.meshgrid(self.taxel_u_m, self.taxel_v_m, indexing="ij")
-        u, v = u.ravel(), v.ravel()
+        u_grid, v_grid = np.meshgrid(self.taxel_u_m, self.taxel_v_m, indexing="ij")
+        u, v = u_grid.ravel(), v_grid.ravel()
         return np.column_stack([u, v, self.pad_height_m(u, v)])
 
     def pad_envelope(self, cell_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -8,6 +8,10 @@ query grid. The result depends on the object's geometry, the finger, the workspa
 spacing; it is cached in memory and on disk under a hash of those and of
 ``GROUND_TRUTH_VERSION``, so it is computed once.
 
+Two ways in: the env calls :func:`ground_truth` with its own finger, whose scene already holds
+the object; tools that only need an object's benchmark surface call :func:`scan_object_spec`
+with the env's arguments, which builds a headless simulation only when the scan is not cached.
+
 Guarantees of the cache:
 
 - **In memory**: the 64 most recently used scans of the process (least recently used out first).
