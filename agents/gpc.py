@@ -263,6 +263,7 @@ class GPCAgent(GPAgentBase):
         },
     }
     score_map: ClassVar[str | None] = "score"
+    classifier_: GPFit | None  # set by each decision, None while one class
 
     def __init__(
         self,

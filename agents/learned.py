@@ -77,6 +77,8 @@ class LearnedAgent(Agent):
     Attributes:
         policy_: The loaded SB3 policy (``policy_.predict`` acts), set at the first decision.
         algo_: Its algorithm, "ppo" or "sac".
+        max_contacts_: The ``max_contacts`` of the observations it was trained on (None if its
+            observation space is not TactileExplore-v0's).
 
     Raises:
         ValueError: ``path`` does not end in .pt, .json or .zip.
@@ -130,7 +132,7 @@ class LearnedAgent(Agent):
         """
         if not hasattr(self, "policy_"):
             self._load()
-        expected = self.policy_.observation_space["contact_mask"].shape[0]
+        expected = self.max_contacts_
         got = np.shape(obs["contact_mask"])[-1]
         if got != expected:
             raise ValueError(
@@ -144,7 +146,7 @@ class LearnedAgent(Agent):
 
     def _load(self) -> None:
         # stable-baselines3 and torch come with the optional train extra: imported only when a policy is used.
-        from agents.policy_file import load_policy, load_sb3_model
+        from agents.policy_file import load_policy, load_sb3_model, max_contacts
 
         path = Path(self.path)
         if path.suffix == ".zip":
@@ -161,6 +163,7 @@ class LearnedAgent(Agent):
         else:
             loaded = load_policy(path)
             self.policy_, self.algo_ = loaded.policy, loaded.algo
+        self.max_contacts_ = max_contacts(self.policy_.observation_space)
         self._seed_sampling()
 
     def _seed_sampling(self) -> None:

@@ -139,7 +139,7 @@ def save_policy(model: BaseAlgorithm, path: str | Path) -> Path:
         "policy_kwargs": {
             name: _argument_to_json(name, value) for name, value in arguments.items() if name in policy_arguments(algo)
         },
-        "max_contacts": _max_contacts(policy.observation_space),
+        "max_contacts": max_contacts(policy.observation_space),
         "num_timesteps": int(model.num_timesteps),
         "versions": {
             "tactile_env": str(tactile_env.__version__),
@@ -199,10 +199,19 @@ def _plain_data(name: str, value: Any) -> Any:
     raise ValueError(f"policy argument {name} holds {value!r}, which a policy file cannot hold as data")
 
 
-def _max_contacts(space: gym.Space) -> int | None:
-    if isinstance(space, gym.spaces.Dict) and "contact_mask" in space.spaces:
-        return int(space["contact_mask"].shape[0])
-    return None
+def max_contacts(space: gym.Space) -> int | None:
+    """The ``max_contacts`` a policy's observation space was built for.
+
+    Args:
+        space: The policy's observation space.
+
+    Returns:
+        The length of its ``contact_mask``; None if it has none (not a TactileExplore-v0 space).
+    """
+    mask = space.spaces.get("contact_mask") if isinstance(space, gym.spaces.Dict) else None
+    if mask is None or mask.shape is None:
+        return None
+    return int(mask.shape[0])
 
 
 # -- reading ------------------------------------------------------------------------------
@@ -301,9 +310,9 @@ def _read_spec(spec: Any, where: Path) -> tuple[str, gym.spaces.Dict, gym.spaces
     action_space = _space_from_json(spec.get("action_space"), "action_space", fail)
     if not isinstance(observation_space, gym.spaces.Dict) or not isinstance(action_space, gym.spaces.Box):
         raise fail("observation_space must be a Dict space and action_space a Box")
-    max_contacts = spec.get("max_contacts")
-    if max_contacts != _max_contacts(observation_space):
-        raise fail(f"max_contacts {max_contacts!r} disagrees with the observation space")
+    recorded = spec.get("max_contacts")
+    if recorded != max_contacts(observation_space):
+        raise fail(f"max_contacts {recorded!r} disagrees with the observation space")
     kwargs = spec.get("policy_kwargs")
     if not isinstance(kwargs, dict):
         raise fail("policy_kwargs must be an object")
@@ -342,7 +351,9 @@ def _space_from_json(data: Any, name: str, fail: Callable[[str], ValueError]) ->
     for key in ("low", "high"):
         value = data.get(key)
         values = value if isinstance(value, list) else [value]
-        if not all(type(v) in (int, float) and not math.isnan(v) for v in values) or len(values) not in (1, size):
+        # exactly int or float, JSON's numbers (a bool is neither)
+        numbers = all((type(v) is int or type(v) is float) and not math.isnan(v) for v in values)
+        if not numbers or len(values) not in (1, size):
             raise fail(f"{name}.{key} must be a number or {size} numbers (no NaN), got {str(value)[:80]}")
         bounds.append(np.broadcast_to(np.array(values, dtype=np.float64), size).reshape(shape))
     low, high = bounds

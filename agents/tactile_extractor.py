@@ -44,14 +44,16 @@ class TactileExtractor(BaseFeaturesExtractor):
         ValueError: The space is not TactileExplore-v0's, or a dimension is not a positive integer.
     """
 
+    coords: th.Tensor  # the CoordConv channels, (1, 2, N, N), a buffer registered in __init__
+
     def __init__(self, observation_space: gym.spaces.Dict, cnn_dim: int = 128, mlp_dim: int = 64) -> None:
-        for key in ("maps", "contacts", "contact_mask", "budget_left"):
-            if key not in observation_space.spaces:
-                raise ValueError(f"TactileExtractor needs the TactileExplore-v0 observation; key {key!r} is missing")
+        shapes = {
+            key: _box_shape(observation_space, key) for key in ("maps", "contacts", "contact_mask", "budget_left")
+        }
         cnn_dim = check_integer("cnn_dim", cnn_dim, minimum=1)
         mlp_dim = check_integer("mlp_dim", mlp_dim, minimum=1)
         super().__init__(observation_space, features_dim=cnn_dim + mlp_dim)
-        n_channels, height, width = observation_space["maps"].shape
+        n_channels, height, width = shapes["maps"]
         # Index [c, i, j] of the maps is the query point (x_i, y_j): i runs along x, j along y.
         x, y = th.meshgrid(th.linspace(-1.0, 1.0, height), th.linspace(-1.0, 1.0, width), indexing="ij")
         self.register_buffer("coords", th.stack([x, y])[None], persistent=False)
@@ -68,7 +70,7 @@ class TactileExtractor(BaseFeaturesExtractor):
         with th.no_grad():
             n_flat = self.cnn(th.zeros(1, n_channels + 2, height, width)).shape[1]
         self.cnn_head = nn.Sequential(nn.Linear(n_flat, cnn_dim), nn.ReLU())
-        n_summary = observation_space["contacts"].shape[0] + observation_space["budget_left"].shape[0]
+        n_summary = shapes["contacts"][0] + shapes["budget_left"][0]
         self.mlp = nn.Sequential(nn.Linear(n_summary, mlp_dim), nn.ReLU(), nn.Linear(mlp_dim, mlp_dim), nn.ReLU())
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
@@ -88,3 +90,13 @@ class TactileExtractor(BaseFeaturesExtractor):
         contacts = observations["contacts"] * th.repeat_interleave(mask, 3, dim=1)
         summary = th.cat([contacts, observations["budget_left"]], dim=1)
         return th.cat([image_features, self.mlp(summary)], dim=1)
+
+
+def _box_shape(observation_space: gym.spaces.Dict, key: str) -> tuple[int, ...]:
+    """The shape of the Box ``observation_space[key]``; ValueError if the key is missing."""
+    space = observation_space.spaces.get(key)
+    if not isinstance(space, gym.spaces.Box):
+        raise ValueError(
+            f"TactileExtractor needs the TactileExplore-v0 observation; key {key!r} is missing or not a Box"
+        )
+    return space.shape

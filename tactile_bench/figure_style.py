@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -25,11 +26,30 @@ def new_figure(**figure_kwargs: Any) -> Figure:
         **figure_kwargs: :class:`matplotlib.figure.Figure`'s arguments (``figsize`` [in], ``layout``...).
 
     Returns:
-        The figure; ``figure.canvas`` draws it (``draw``, ``buffer_rgba``), ``savefig`` writes it.
+        The figure; :func:`rgb_pixels` draws it into an array, :func:`save_figure` into a file.
     """
     figure = Figure(**figure_kwargs)
     FigureCanvasAgg(figure)
     return figure
+
+
+def rgb_pixels(figure: Figure) -> np.ndarray:
+    """Draw ``figure`` and return its pixels.
+
+    Args:
+        figure: a figure from :func:`new_figure`.
+
+    Returns:
+        The pixels, (height, width, 3) uint8, a copy.
+
+    Raises:
+        TypeError: the figure is not on an Agg canvas.
+    """
+    canvas = figure.canvas
+    if not isinstance(canvas, FigureCanvasAgg):
+        raise TypeError(f"rgb_pixels needs a figure from new_figure (an Agg canvas), got {type(canvas).__name__}")
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
 
 
 def save_figure(figure: Figure, path: Path) -> Path:

@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import enum
 import hashlib
 import io
 import json
 import math
 import os
+import sys
 import time
 import traceback
 import uuid
@@ -38,7 +40,7 @@ import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Final, Literal, TextIO
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -50,10 +52,10 @@ from tactile_env.env import TactileExploreEnv
 from tactile_env.ground_truth import GROUND_TRUTH_VERSION, SCAN_KWARGS, scan_object_spec
 from tactile_env.objects import MESH_SUFFIXES
 
-try:
-    import fcntl
-except ImportError:  # Windows: no flock, so runs are not claimed (each benchmark does all of its own)
+if sys.platform == "win32":  # no flock, so runs are not claimed (each benchmark does all of its own)
     fcntl = None
+else:
+    import fcntl
 
 RESULT_COLUMNS = (
     "object", "agent", "run", "seed", "step", "x", "y", "z", "rmse_mm", "start_rmse_mm", "on_object", "taps",
@@ -470,10 +472,16 @@ class RunFileError(ValueError):
     """A run file does not hold a complete, valid run of its spec; the message names the file and why."""
 
 
-_DONE = object()
+class _Done(enum.Enum):
+    """What :func:`_take` returns for a run whose file is already complete."""
+
+    DONE = "done"
 
 
-def _take(spec: RunSpec, run_dir: Path) -> _Claim | object | None:
+_DONE: Final = _Done.DONE
+
+
+def _take(spec: RunSpec, run_dir: Path) -> _Claim | Literal[_Done.DONE] | None:
     """_DONE if the run's file is complete, None if another benchmark holds the run, else our claim."""
     path = run_dir / spec.file_name
     if run_file_problem(path, spec) is None:

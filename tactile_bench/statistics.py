@@ -12,10 +12,17 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Hashable, Mapping
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 from scipy import stats
+
+if TYPE_CHECKING:
+    from _typeshed import SupportsRichComparison
+
+# a pairing key: a run index, or an (object, run) pair; sorted, so comparable
+Key = TypeVar("Key", bound="SupportsRichComparison")
 
 CONFIDENCE_LEVEL = 0.95
 BOOTSTRAP_SEED = 0
@@ -100,7 +107,7 @@ def paired_wilcoxon_p(values: np.ndarray, reference: np.ndarray) -> float | None
     return float(stats.wilcoxon(values, reference, zero_method="wilcox", alternative="two-sided").pvalue)
 
 
-def paired(values: Mapping[Hashable, float], reference: Mapping[Hashable, float]) -> tuple[np.ndarray, np.ndarray]:
+def paired(values: Mapping[Key, float], reference: Mapping[Key, float]) -> tuple[np.ndarray, np.ndarray]:
     """The values at the pairing keys (run indices, or (object, run) pairs) both have, in key order.
 
     Args:

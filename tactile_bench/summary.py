@@ -10,6 +10,7 @@ import warnings
 from collections import Counter, defaultdict
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -281,39 +282,44 @@ def summarise(
     }
     labels = object_labels(curves.objects)
     for obj in [*curves.objects, AVERAGE]:
-        entry = {}
+        entry: dict[str, dict[str, Any]] = {}
         for agent in curves.agents:
-            if obj == AVERAGE:
-                rmse = average_curves(curves, agent)
-                on = (
-                    np.concatenate([curves.on_object[(o, agent)] for o in curves.objects]) if rmse is not None else None
-                )
-                # Robot time over all episodes of all objects (the same number of runs per object).
-                per_object_times = [curves.total_time_s.get((o, agent)) for o in curves.objects]
-                times = None if any(t is None for t in per_object_times) else np.concatenate(per_object_times)
-            else:
-                rmse = curves.rmse_mm.get((obj, agent))
-                on = curves.on_object.get((obj, agent))
-                times = curves.total_time_s.get((obj, agent))
+            rmse = average_curves(curves, agent) if obj == AVERAGE else curves.rmse_mm.get((obj, agent))
             if rmse is None:
                 continue
+            times: np.ndarray | None
+            if obj == AVERAGE:
+                on = np.concatenate([curves.on_object[(o, agent)] for o in curves.objects])
+                # Robot time over all episodes of all objects (the same number of runs per object).
+                per_object_times = [curves.total_time_s.get((o, agent)) for o in curves.objects]
+                known_times = [t for t in per_object_times if t is not None]
+                times = np.concatenate(known_times) if len(known_times) == len(per_object_times) else None
+            else:
+                on = curves.on_object[(obj, agent)]
+                times = curves.total_time_s.get((obj, agent))
             contacts = rmse.shape[1] - 1
-            stats = {"runs": len(rmse), "start_rmse_mm": float(rmse[:, 0].mean())}
-            compare = reference is not None and agent != reference
-            if obj != AVERAGE:
-                compare = compare and (obj, reference) in curves.rmse_mm
+            stats: dict[str, Any] = {"runs": len(rmse), "start_rmse_mm": float(rmse[:, 0].mean())}
+            # the agent the p-values compare with, if it has runs here
+            compared_with = reference if reference is not None and agent != reference else None
+            if obj != AVERAGE and (obj, reference) not in curves.rmse_mm:
+                compared_with = None
             for n in sorted({*CHECKPOINTS, contacts}):  # the final RMSE always, whatever the budget
                 if n <= contacts:
                     stats[f"rmse_at_{n}_mean"] = float(rmse[:, n].mean())
                     stats[f"rmse_at_{n}_std"] = sample_std(rmse[:, n])
                     interval = bootstrap_ci(rmse[:, n])
                     stats[f"rmse_at_{n}_ci95"] = None if interval is None else list(interval)
-                    if compare:
-                        mine, theirs = paired(_per_run(curves, obj, agent, n), _per_run(curves, obj, reference, n))
+                    if compared_with is not None:
+                        mine, theirs = paired(_per_run(curves, obj, agent, n), _per_run(curves, obj, compared_with, n))
                         stats[f"rmse_at_{n}_pairs"] = len(mine)
                         stats[f"rmse_at_{n}_p_vs_reference"] = paired_wilcoxon_p(mine, theirs)
             # Area under the RMSE curve over contacts 0..N (trapezoids), in mm x contacts.
-            area = np.trapezoid(rmse, axis=1) if hasattr(np, "trapezoid") else np.trapz(rmse, axis=1)
+            area = (
+                np.trapezoid(rmse, axis=1)
+                if hasattr(np, "trapezoid")
+                # numpy < 2 only; numpy 2's stubs, which mypy reads, no longer declare trapz
+                else np.trapz(rmse, axis=1)  # type: ignore[attr-defined]
+            )
             stats["auc_mean"] = float(area.mean())
             stats["auc_std"] = sample_std(area)
             stats["on_object_fraction"] = float(on.mean())

@@ -9,7 +9,7 @@ import numpy as np
 from PIL import Image
 
 from agents import Agent, AgentSpec
-from tactile_bench.figure_style import new_figure
+from tactile_bench.figure_style import new_figure, rgb_pixels
 from tactile_env.env import TactileExploreEnv
 
 
@@ -64,6 +64,8 @@ def _frame(
     Returns:
         The frame's pixels, (height, width, 3) uint8.
     """
+    if env.truth is None:  # scanned at the first reset
+        raise ValueError("the env has no ground truth before its first reset")
     n = env.workspace.query_grid_n
     extent = (0, 1000 * env.workspace.size_x_m, 0, 1000 * env.workspace.size_y_m)
     figure = new_figure(figsize=(11, 3.4))
@@ -88,8 +90,7 @@ def _frame(
         axis.set_xlabel("x [mm]")
     axes[0].axis("off")
     figure.tight_layout()
-    figure.canvas.draw()
-    return np.asarray(figure.canvas.buffer_rgba())[:, :, :3].copy()
+    return rgb_pixels(figure)
 
 
 def _write_gif(frames: list[np.ndarray], path: Path) -> None:

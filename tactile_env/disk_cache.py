@@ -22,11 +22,12 @@ The folder is ``$TACTILE_ENV_CACHE_DIR`` if set, else ``~/.cache/tactile_env``.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import uuid
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
+from typing import TypedDict
 
 from tactile_env.validation import check_integer
 
@@ -64,8 +65,10 @@ def max_bytes(value: int | None = None) -> int:
     return parsed
 
 
-def write_atomically(path: Path, write: Callable[[BinaryIO], None]) -> None:
+def write_atomically(path: Path, write: Callable[[io.BufferedWriter], object]) -> None:
     """Create or replace ``path`` with what ``write`` writes into the binary stream it is given.
+
+    ``write``'s return value (a byte count, say) is ignored.
 
     Raises the ``OSError`` of a failed write or rename; the temporary file is then removed.
     """
@@ -137,7 +140,23 @@ def evict_least_recently_used(folder: Path, pattern: str, limit_bytes: int, keep
     return removed
 
 
-def folder_info(folder: Path, pattern: str, limit_bytes: int) -> dict[str, object]:
+class FolderInfo(TypedDict):
+    """A cache folder's state (:func:`folder_info`).
+
+    Attributes:
+        cache_dir: the folder.
+        n_files: the files of the cache in it.
+        total_bytes: their total size [bytes].
+        max_bytes: the folder's limit [bytes].
+    """
+
+    cache_dir: Path
+    n_files: int
+    total_bytes: int
+    max_bytes: int
+
+
+def folder_info(folder: Path, pattern: str, limit_bytes: int) -> FolderInfo:
     """The files matching ``pattern`` in ``folder``: ``{"cache_dir", "n_files", "total_bytes", "max_bytes"}``."""
     entries = _entries(folder, pattern)
     return {

@@ -281,7 +281,7 @@ def _cached_scan(
     return truth
 
 
-def cache_info(cache_dir: Path | None = None) -> dict[str, object]:
+def cache_info(cache_dir: Path | None = None) -> disk_cache.FolderInfo:
     """The disk cache of scans: ``{"cache_dir": Path, "n_files": int, "total_bytes": int, "max_bytes": int}``.
 
     Args:

@@ -29,7 +29,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -169,7 +169,9 @@ class Simulation:
             raise RuntimeError("the simulation is closed")
         return self._client
 
-    def set_object(self, vertices_m: np.ndarray, faces: np.ndarray, rgba=(0.72, 0.52, 0.32, 1.0)) -> None:
+    def set_object(
+        self, vertices_m: np.ndarray, faces: np.ndarray, rgba: Sequence[float] = (0.72, 0.52, 0.32, 1.0)
+    ) -> None:
         """Replace the object by a static concave triangle mesh (vertices (n, 3) [m], faces (k, 3))."""
         client = self._connected()
         if OBJECT_NAME in self._bodies:
@@ -201,7 +203,9 @@ class Simulation:
         # Bullet pads shapes by a 1 mm margin by default; contacts must lie on the true surface.
         client.changeDynamics(self._bodies[OBJECT_NAME], -1, collisionMargin=0.0)
 
-    def set_finger(self, hull_vertices_m: np.ndarray, hull_faces: np.ndarray, rgba=(0.25, 0.25, 0.3, 1.0)) -> None:
+    def set_finger(
+        self, hull_vertices_m: np.ndarray, hull_faces: np.ndarray, rgba: Sequence[float] = (0.25, 0.25, 0.3, 1.0)
+    ) -> None:
         """Create the fingertip as the convex hull of ``hull_vertices_m`` (n, 3) in its own frame [m].
 
         ``hull_faces`` (k, 3) triangulates that hull for drawing.
@@ -292,7 +296,13 @@ class Simulation:
         self._markers.clear()
 
     def render(
-        self, width_px: int, height_px: int, target_m, distance_m: float, yaw_deg: float, pitch_deg: float
+        self,
+        width_px: int,
+        height_px: int,
+        target_m: Sequence[float] | np.ndarray,
+        distance_m: float,
+        yaw_deg: float,
+        pitch_deg: float,
     ) -> np.ndarray:
         """An RGB image (height_px, width_px, 3) uint8 of the scene from TinyRenderer (works headless)."""
         client = self._connected()

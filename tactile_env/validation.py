@@ -21,9 +21,10 @@ def check_integer(name: str, value: Any, minimum: int | None = None, maximum: in
     """``value`` as an int, if it is an integer (not a bool) in [minimum, maximum]; else ValueError."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise ValueError(f"{name} must be {_integer_range(minimum, maximum)}, got {value!r}")
-    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+    integer = int(value)  # exact for any Integral, and comparable with the int bounds
+    if (minimum is not None and integer < minimum) or (maximum is not None and integer > maximum):
         raise ValueError(f"{name} must be {_integer_range(minimum, maximum)}, got {value!r}")
-    return int(value)
+    return integer
 
 
 def check_number(

@@ -94,7 +94,7 @@ class StopOnSignal(BaseCallback):
 
 
 #: observation -> action (2,), e.g. ``lambda obs: model.predict(obs, deterministic=True)[0]``.
-Policy = Callable[[Mapping[str, np.ndarray]], np.ndarray]
+Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
 
 
 def final_rmse_mm(policy: Policy, env: gym.Env, objects: Sequence[str], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -116,12 +116,12 @@ def final_rmse_mm(policy: Policy, env: gym.Env, objects: Sequence[str], seed: in
     start = np.empty(len(objects))
     for k, spec in enumerate(objects):
         obs, info = env.reset(seed=seed, options={"object": spec})
-        start[k] = info["start_rmse"]
+        start[k] = info["start_rmse_mm"]
         done = False
         while not done:
             obs, _, terminated, truncated, info = env.step(policy(obs))
             done = terminated or truncated
-        final[k] = info["rmse"]
+        final[k] = info["rmse_mm"]
     return final, start
 
 
@@ -230,17 +230,17 @@ class HeldOutEvalCallback(BaseCallback):
         self.logger.record("eval/mean_final_rmse_mm", mean)
         if self.verbose:
             print(f"eval at {self.num_timesteps} steps: mean final RMSE {mean:.3f} mm over {len(self.objects)} objects")
-        self._write()
+        self._write(start)
         return mean
 
-    def _write(self) -> None:
+    def _write(self, start_rmse_mm: np.ndarray) -> None:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         final = np.array(self.final_rmse_)
         np.savez(
             self.npz_path,
             timesteps=np.array(self.timesteps_),
             final_rmse=final,
-            start_rmse=self.start_rmse_,
+            start_rmse=start_rmse_mm,
             objects=np.array(self.objects),
         )
         with self.csv_path.open("w", newline="") as stream:

@@ -311,10 +311,11 @@ def _read_node(node: ast.expr, text: str) -> Any:
     if isinstance(node, ast.List | ast.Tuple) and not any(isinstance(e, ast.Starred) for e in node.elts):
         values = [_read_node(element, text) for element in node.elts]
         return values if isinstance(node, ast.List) else tuple(values)
-    if isinstance(node, ast.Dict) and all(
-        isinstance(key, ast.Constant) and isinstance(key.value, str) for key in node.keys
-    ):
-        return {key.value: _read_node(value, text) for key, value in zip(node.keys, node.values, strict=True)}
+    if isinstance(node, ast.Dict):
+        # string keys only (a ** entry has the key None)
+        keys = [key.value for key in node.keys if isinstance(key, ast.Constant) and isinstance(key.value, str)]
+        if len(keys) == len(node.keys):
+            return {key: _read_node(value, text) for key, value in zip(keys, node.values, strict=True)}
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
         if node.func.id == "dict" and not node.args and all(keyword.arg is not None for keyword in node.keywords):
             return {keyword.arg: _read_node(keyword.value, text) for keyword in node.keywords}
@@ -326,8 +327,12 @@ def _read_node(node: ast.expr, text: str) -> Any:
             and isinstance(node.args[0].value, str)
         ):
             return get_class_by_name(node.args[0].value)
-    nn_attribute = isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "nn"
-    if nn_attribute and node.attr in _NN_ACTIVATIONS:
+    if (
+        isinstance(node, ast.Attribute)
+        and isinstance(node.value, ast.Name)
+        and node.value.id == "nn"
+        and node.attr in _NN_ACTIVATIONS
+    ):
         return _NN_ACTIVATIONS[node.attr]
     if isinstance(node, ast.Name) and node.id in _STRING_NAMES:
         return _STRING_NAMES[node.id]
@@ -464,16 +469,18 @@ def resolve(
     env_kwargs = dict(hyperparams.get("env_kwargs") or {})
     file_objects = env_kwargs.pop("object", "random")
     file_max_contacts = env_kwargs.pop("max_contacts", 150)
-    file_timesteps = hyperparams.get("n_timesteps")
-    if timesteps is None and file_timesteps is None:
-        raise ValueError(f"give --timesteps: {path} has no n_timesteps")
+    if timesteps is None:
+        file_timesteps = hyperparams.get("n_timesteps")
+        if file_timesteps is None:
+            raise ValueError(f"give --timesteps: {path} has no n_timesteps")
+        timesteps = int(float(file_timesteps))
     return TrainConfig(
         algo=algo,
         objects=objects if objects is not None else file_objects,
         max_contacts=max_contacts if max_contacts is not None else file_max_contacts,
         n_envs=n_envs if n_envs is not None else int(hyperparams.get("n_envs", 1)),
         seed=seed,
-        timesteps=timesteps if timesteps is not None else int(float(file_timesteps)),
+        timesteps=timesteps,
         # The resolved values replace the file's defaults, so that config.yml says each thing once.
         hyperparams={key: value for key, value in hyperparams.items() if key not in FILE_DEFAULT_KEYS},
         config_file=str(path),

@@ -13,6 +13,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import MappingProxyType
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -80,7 +81,12 @@ def load_urdf(path: Path) -> trimesh.Trimesh:
         raise ValueError(f"URDF {path} is not valid XML: {exc}") from exc
     if root.tag != "robot":
         raise ValueError(f"URDF {path}: the root element must be <robot>, got <{root.tag}>")
-    links = {link.get("name"): link for link in root.findall("link")}
+    links: dict[str, ET.Element] = {}
+    for link in root.findall("link"):
+        link_name = link.get("name")
+        if link_name is None:
+            raise ValueError(f"URDF {path}: a <link> has no name")
+        links[link_name] = link
     parents: dict[str, tuple[str, np.ndarray]] = {}
     for joint in root.findall("joint"):
         joint_name, joint_type = joint.get("name"), joint.get("type")
@@ -92,7 +98,7 @@ def load_urdf(path: Path) -> trimesh.Trimesh:
         parent, child = joint.find("parent"), joint.find("child")
         parent_name = None if parent is None else parent.get("link")
         child_name = None if child is None else child.get("link")
-        if parent_name not in links or child_name not in links:
+        if parent_name is None or child_name is None or parent_name not in links or child_name not in links:
             raise ValueError(f"URDF {path}: joint {joint_name!r} must join two declared links")
         if child_name in parents:
             raise ValueError(f"URDF {path}: link {child_name!r} has more than one parent joint")
@@ -126,7 +132,8 @@ def load_urdf(path: Path) -> trimesh.Trimesh:
             parts.append(mesh)
     if not parts:
         raise ValueError(f"URDF {path} has no <collision> geometry")
-    return trimesh.util.concatenate(parts)
+    # a list of meshes concatenates to a mesh (trimesh declares the general Geometry)
+    return cast(trimesh.Trimesh, trimesh.util.concatenate(parts))
 
 
 def _urdf_floats(element: ET.Element, attribute: str, count: int, default: str | None, path: Path) -> np.ndarray:

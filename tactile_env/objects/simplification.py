@@ -75,7 +75,11 @@ def simplified(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
         ],
         axis=1,
     )
-    sums = sum(cell_sums(cluster[faces[:, corner]], quadrics) for corner in range(3))
+    sums = (
+        cell_sums(cluster[faces[:, 0]], quadrics)
+        + cell_sums(cluster[faces[:, 1]], quadrics)
+        + cell_sums(cluster[faces[:, 2]], quadrics)
+    )
     matrices = sums[:, :9].reshape(-1, 3, 3)
     gradients = sums[:, 9:] - np.einsum("nij,nj->ni", matrices, mean)
     from_mean = vertices - mean[cluster]
