@@ -16,6 +16,7 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 from tactile_env.observation import decode_contacts
+from tactile_env.validation import check_integer
 from tactile_env.workspace import Workspace
 
 
@@ -26,14 +27,18 @@ class EnvLike(Protocol):
     def unwrapped(self) -> Any: ...
 
 
-def check_integer(name: str, value: Any, minimum: int) -> None:
-    """Fail unless ``value`` is an integer >= ``minimum``; ``name`` says which parameter."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-
-
 def resolve_workspace(env_or_workspace: Workspace | EnvLike) -> Workspace:
-    """The :class:`Workspace` itself, or that of a Gymnasium env (anything with ``.unwrapped.workspace``)."""
+    """The workspace an agent works in.
+
+    Args:
+        env_or_workspace: a :class:`Workspace`, or a Gymnasium env (anything with ``.unwrapped.workspace``).
+
+    Returns:
+        The workspace itself, or the env's.
+
+    Raises:
+        TypeError: ``env_or_workspace`` is neither.
+    """
     if isinstance(env_or_workspace, Workspace):
         return env_or_workspace
     workspace = getattr(getattr(env_or_workspace, "unwrapped", None), "workspace", None)
@@ -53,14 +58,18 @@ class Agent(abc.ABC):
     observation has its own random generator, seeded from ``seed`` and the slot index, so the
     same seed gives the same actions and :meth:`reset` replays them.
 
-    Arguments:
+    Args:
         workspace: the workspace, or an env whose ``.unwrapped.workspace`` is one.
         seed: seed of the agent's generators; ``None`` draws fresh entropy at every reset.
 
-    Attributes set by decisions:
+    Raises:
+        ValueError: ``seed`` is not None or an integer >= 0.
+
+    Attributes:
         last_maps_: the maps behind the last decision, each (N, N) on the query grid, index
             [i, j] = (x_i, y_j) as in the observation's ``maps``; empty where none is meaningful.
             In a batched call, those of the last environment. ``last_scores_`` is the one optimised.
+        rngs_: the random generator of each environment slot, by slot index (emptied by :meth:`reset`).
     """
 
     #: Named parameter sets for :meth:`from_preset`; values override the defaults of ``__init__``.
@@ -71,7 +80,7 @@ class Agent(abc.ABC):
     def __init__(self, workspace: Workspace | EnvLike, *, seed: int | None = None) -> None:
         self.workspace = resolve_workspace(workspace)
         if seed is not None:
-            check_integer("seed", seed, 0)
+            check_integer("seed", seed, minimum=0)
         self.seed = seed
 
     @classmethod
@@ -82,7 +91,19 @@ class Agent(abc.ABC):
 
     @classmethod
     def from_preset(cls, preset: str, workspace: Workspace | EnvLike, **params: Any) -> Agent:
-        """An agent with the parameters of ``presets[preset]``, overridden by ``params``."""
+        """An agent with the parameters of ``presets[preset]``, overridden by ``params``.
+
+        Args:
+            preset: a key of :attr:`presets`.
+            workspace: the workspace, or an env whose ``.unwrapped.workspace`` is one.
+            **params: parameters of ``__init__`` that override the preset's.
+
+        Returns:
+            The agent.
+
+        Raises:
+            ValueError: ``preset`` is not one of :attr:`presets`, or a parameter is out of range.
+        """
         cls.preset_params(preset)  # an unknown preset fails here, naming the allowed ones
         return cls(workspace, **{**cls.presets[preset], **params})
 
@@ -90,8 +111,16 @@ class Agent(abc.ABC):
     def preset_params(cls, preset: str | None = None) -> dict[str, Any]:
         """The parameters an agent built with ``preset`` (or none) would have, without building it.
 
-        The defaults of ``__init__``, overridden by ``presets[preset]``; an unknown preset raises
-        ValueError. Agents that need an env to be built (the oracle) can be described this way.
+        Agents that need an env to be built (the oracle) can be described this way.
+
+        Args:
+            preset: a key of :attr:`presets`; None for the defaults.
+
+        Returns:
+            The defaults of ``__init__``, overridden by ``presets[preset]``, by parameter name.
+
+        Raises:
+            ValueError: ``preset`` is not one of :attr:`presets`.
         """
         signature = inspect.signature(cls.__init__).parameters
         params = {name: signature[name].default for name in cls.param_names()}
@@ -103,6 +132,7 @@ class Agent(abc.ABC):
         return params
 
     def get_params(self) -> dict[str, Any]:
+        """The agent's parameters by name, as ``__init__`` stored them (scikit-learn's ``get_params``)."""
         return {name: getattr(self, name) for name in self.param_names()}
 
     def __repr__(self) -> str:
@@ -129,12 +159,18 @@ class Agent(abc.ABC):
         """The next action for one observation (shape (2,)) or a batch of them ((n_envs, 2)).
 
         A batch is told by ``obs["contact_mask"]`` of shape (n_envs, max_contacts) instead of
-        (max_contacts,); that key's shape does not depend on how ``contacts`` is laid out.
+        (max_contacts,); that key's shape does not depend on how ``contacts`` is laid out. The
+        arguments are those of SB3's ``BasePolicy.predict``.
 
-        Arguments follow SB3's ``BasePolicy.predict``: ``state`` is ignored and ``None`` returned;
-        ``episode_start[i]`` true starts a new episode in slot i; ``deterministic`` is ignored,
-        since an agent's randomness (the random agent's, the first random contacts) is its policy.
-        Actions are float32 in [-1, 1].
+        Args:
+            obs: the env's Dict observation, or a batch of them (a leading axis on every entry).
+            state: ignored (agents keep no recurrent state).
+            episode_start: ``episode_start[i]`` true starts a new episode in slot i; None for none.
+            deterministic: ignored, since an agent's randomness (the random agent's, the first
+                random contacts) is its policy.
+
+        Returns:
+            The action(s), float32 in [-1, 1], and None for the state.
         """
         if not hasattr(self, "rngs_"):
             self.reset()

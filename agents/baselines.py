@@ -9,12 +9,18 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial import cKDTree
 
-from agents.base import Agent, EnvLike, check_integer
+from agents.base import Agent, EnvLike
+from tactile_env.validation import check_integer
 from tactile_env.workspace import Workspace
 
 
 class RandomAgent(Agent):
-    """Waypoints uniform over the workspace (the paper's random selection, section IV-B.2)."""
+    """Waypoints uniform over the workspace (the paper's random selection, section IV-B.2).
+
+    Args:
+        workspace: the workspace, or an env whose ``.unwrapped.workspace`` is one.
+        seed: seed of the waypoints' generator (see :class:`agents.base.Agent`).
+    """
 
     def __init__(self, workspace: Workspace | EnvLike, *, seed: int | None = None) -> None:
         super().__init__(workspace, seed=seed)
@@ -24,9 +30,16 @@ class RandomAgent(Agent):
 
 
 def boustrophedon_lattice_m(workspace: Workspace, shape: tuple[int, int]) -> np.ndarray:
-    """The cell centres of an nx x ny lattice over the workspace in boustrophedon order; (nx * ny, 2) [m].
+    """The cell centres of an nx x ny lattice over the workspace in boustrophedon order.
 
     Rows run along x; row r has y = (r + 1/2) dy and runs towards +x when r is even, -x when odd.
+
+    Args:
+        workspace: the workspace the lattice covers.
+        shape: (nx, ny), the cells along x and along y.
+
+    Returns:
+        The cell centres in visiting order, (nx * ny, 2) [m].
     """
     nx, ny = shape
     xs = (np.arange(nx) + 0.5) * workspace.size_x_m / nx
@@ -36,7 +49,15 @@ def boustrophedon_lattice_m(workspace: Workspace, shape: tuple[int, int]) -> np.
 
 
 def coverage_gap_m(workspace: Workspace, waypoints_m: np.ndarray) -> float:
-    """The largest distance from a query-grid point to its nearest waypoint [m]."""
+    """The largest distance from a query-grid point to its nearest waypoint.
+
+    Args:
+        workspace: the workspace whose query grid is measured.
+        waypoints_m: the waypoints (x, y), (n, 2) [m].
+
+    Returns:
+        The distance [m].
+    """
     distances, _ = cKDTree(waypoints_m).query(workspace.query_xy_m)
     return float(np.max(distances))
 
@@ -51,6 +72,13 @@ def raster_shape(workspace: Workspace, n_contacts: int) -> tuple[int, int]:
     enough: for 150 contacts in 13 cm x 10 cm the squarest lattice is 14 x 11 (9.3 mm x 9.1 mm
     cells), but the budget ends four points short of its last row and leaves a 14 mm hole in a
     corner, whereas 15 x 10 (8.7 mm x 10 mm cells) is visited completely.
+
+    Args:
+        workspace: the workspace the scan covers.
+        n_contacts: the contact budget.
+
+    Returns:
+        (nx, ny), the cells along x and along y.
     """
     width, height = workspace.size_x_m, workspace.size_y_m
     pairs = {(nx, math.ceil(n_contacts / nx)) for nx in range(1, n_contacts + 1)}
@@ -85,9 +113,17 @@ class GridAgent(Agent):
     order, k the number of contacts in the observation (so the agent is stateless); past the
     end of the lattice the scan starts again.
 
-    Arguments:
+    Args:
+        workspace: the workspace, or an env whose ``.unwrapped.workspace`` is one.
+        seed: unused (the scan is deterministic); kept for the common interface.
         n_contacts: the contact budget the lattice is laid out for; None (the default) takes the
             episode's budget from the observation (the length of its ``contact_mask``).
+
+    Raises:
+        ValueError: ``n_contacts`` is not None or a positive integer.
+
+    Attributes:
+        budget_: the contact budget of the last observation (the length of its ``contact_mask``).
     """
 
     def __init__(
@@ -95,11 +131,21 @@ class GridAgent(Agent):
     ) -> None:
         super().__init__(workspace, seed=seed)
         if n_contacts is not None:
-            check_integer("GridAgent.n_contacts", n_contacts, 1)
+            check_integer("GridAgent.n_contacts", n_contacts, minimum=1)
         self.n_contacts = n_contacts
 
     def waypoints_m(self, budget: int | None = None) -> np.ndarray:
-        """All lattice waypoints in visiting order, (nx * ny, 2) [m], for ``n_contacts`` or else ``budget``."""
+        """All lattice waypoints in visiting order, for ``n_contacts`` or else ``budget``.
+
+        Args:
+            budget: the contact budget, used when the agent has no ``n_contacts``.
+
+        Returns:
+            The waypoints, (nx * ny, 2) [m].
+
+        Raises:
+            ValueError: neither ``n_contacts`` nor ``budget`` is given.
+        """
         n_contacts = self.n_contacts if self.n_contacts is not None else budget
         if n_contacts is None:
             raise ValueError("GridAgent needs n_contacts, or a budget from the observation")

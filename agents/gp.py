@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import blas, lapack
 
+from tactile_env.validation import check_integer
+
 #: Length scales l searched by hold-out CV [m]: a log grid from 2 mm (about the 1.6 mm query-grid
 #: spacing) to 60 mm (about half the workspace).
 DEFAULT_LENGTH_SCALES_M: tuple[float, ...] = (0.0020, 0.0047, 0.0110, 0.0258, 0.0600)
@@ -47,7 +49,16 @@ ValidationLoss = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 def rbf_kernel(a_m: np.ndarray, b_m: np.ndarray, length_scale_m: float) -> np.ndarray:
-    """Unit-amplitude RBF exp(-|a - b|^2 / 2 l^2) between (n_a, 2) and (n_b, 2) points [m]; (n_a, n_b)."""
+    """Unit-amplitude RBF exp(-|a - b|^2 / 2 l^2), the R of eq. (3), between two sets of points.
+
+    Args:
+        a_m: points (n_a, 2) [m].
+        b_m: points (n_b, 2) [m].
+        length_scale_m: l [m].
+
+    Returns:
+        The kernel matrix, (n_a, n_b).
+    """
     squared = (a_m[:, None, 0] - b_m[None, :, 0]) ** 2 + (a_m[:, None, 1] - b_m[None, :, 1]) ** 2
     return np.exp(squared * (-0.5 / length_scale_m**2))
 
@@ -62,19 +73,34 @@ def _axis_factors(
 
 
 def grid_rbf_kernel(axes_m: tuple[np.ndarray, np.ndarray], b_m: np.ndarray, length_scale_m: float) -> np.ndarray:
-    """The RBF between the product grid ``axes_m = (xs, ys)`` and points (n, 2) [m]; (len(xs) * len(ys), n).
+    """The RBF between the product grid ``axes_m = (xs, ys)`` and points.
 
     Rows are x-major like :attr:`Workspace.query_xy_m`. The kernel factorises over the axes,
     exp(-(dx^2 + dy^2) / 2 l^2) = exp(-dx^2 / 2 l^2) exp(-dy^2 / 2 l^2), so only
     (len(xs) + len(ys)) * n exponentials are taken instead of len(xs) * len(ys) * n. The array
     is Fortran-ordered (each point's column contiguous), as BLAS takes it without a copy.
+
+    Args:
+        axes_m: the grid's axes (xs, ys) [m].
+        b_m: points (n, 2) [m].
+        length_scale_m: l [m].
+
+    Returns:
+        The kernel matrix, (len(xs) * len(ys), n).
     """
     along_x, along_y = _axis_factors(axes_m, b_m, length_scale_m)
     return (along_x[:, :, None] * along_y[:, None, :]).reshape(len(b_m), -1).T
 
 
 def signal_variance_m2(z_m: np.ndarray) -> float:
-    """sigma^2 of eq. (3) from the data: the mean square of z about the prior mean, the table z = 0 [m^2]."""
+    """sigma^2 of eq. (3) from the data: the mean square of z about the prior mean, the table z = 0.
+
+    Args:
+        z_m: the heights [m].
+
+    Returns:
+        sigma^2 [m^2], at least :data:`MIN_SIGNAL_VARIANCE_M2`.
+    """
     return max(float(np.mean(np.square(z_m))), MIN_SIGNAL_VARIANCE_M2) if len(z_m) else MIN_SIGNAL_VARIANCE_M2
 
 
@@ -127,6 +153,7 @@ class KernelEigen:
 
     @classmethod
     def of(cls, x_m: np.ndarray, length_scale_m: float) -> KernelEigen:
+        """The decomposition of the Gram matrix of ``x_m`` (n, 2) [m] at length scale ``length_scale_m`` [m]."""
         gram = rbf_kernel(x_m, x_m, length_scale_m)
         eigvals, eigvecs = np.linalg.eigh(gram)
         return cls(x_m, float(length_scale_m), gram, np.clip(eigvals, 0.0, None), eigvecs)
@@ -137,12 +164,20 @@ class KernelEigen:
         return q @ ((q.T @ y) / (self.eigvals + noise_ratio)[:, None])
 
     def holdout_predictions(self, y: np.ndarray, noise_ratios: np.ndarray, val: np.ndarray) -> np.ndarray:
-        """Predictions (n_splits, n_rho, n_val, n_out) at ``x_m[val]``, each from a model fitted without them.
+        """Predictions at ``x_m[val]``, each from a model fitted without them.
 
-        ``val`` (n_splits, n_val) holds one validation index set per row. Closed form of the refit:
-        with A = R + rho I and G = A^{-1}, the hold-out residuals are y_V - f_V = (G_VV)^{-1} (G y)_V
-        (G_VV^{-1} is the Schur complement of A_TT in A), so the full-data eigendecomposition serves
-        every split and every rho; this equals refitting eq. (1) on the training part, up to round-off.
+        Closed form of the refit: with A = R + rho I and G = A^{-1}, the hold-out residuals are
+        y_V - f_V = (G_VV)^{-1} (G y)_V (G_VV^{-1} is the Schur complement of A_TT in A), so the
+        full-data eigendecomposition serves every split and every rho; this equals refitting
+        eq. (1) on the training part, up to round-off.
+
+        Args:
+            y: the targets, (n, n_out).
+            noise_ratios: the rho to try, (n_rho,).
+            val: one validation index set per row, (n_splits, n_val).
+
+        Returns:
+            The predictions, (n_splits, n_rho, n_val, n_out).
         """
         weights = 1.0 / (self.eigvals[None, :] + noise_ratios[:, None])  # (n_rho, n)
         q_val = self.eigvecs[val][:, None]  # (n_splits, 1, n_val, n)
@@ -170,10 +205,22 @@ class GPFit:
 
     @classmethod
     def fit(cls, eigen: KernelEigen, y: np.ndarray, noise_ratio: float, signal_variance: float = 1.0) -> GPFit:
+        """The model of eq. (1) on the targets ``y`` (n, n_out) at the inputs of ``eigen``.
+
+        Args:
+            eigen: the decomposition at the chosen length scale.
+            y: the targets, (n, n_out).
+            noise_ratio: rho = lambda / sigma^2.
+            signal_variance: sigma^2, in the squared unit of ``y``.
+
+        Returns:
+            The fitted model.
+        """
         return cls(eigen, float(noise_ratio), float(signal_variance), eigen.solve(y, noise_ratio))
 
     @property
     def length_scale_m(self) -> float:
+        """l of eq. (3) [m]."""
         return self.eigen.length_scale_m
 
     @property
@@ -182,20 +229,35 @@ class GPFit:
         return self.noise_ratio * self.signal_variance
 
     def grid_mean(self, axes_m: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """Eq. (1) on the product grid ``axes_m`` (x-major rows, as :func:`grid_rbf_kernel`); (m, n_out).
+        """Eq. (1) on the product grid ``axes_m`` (x-major rows, as :func:`grid_rbf_kernel`).
 
         By the factorised kernel, output c at (x_i, y_j) is (E_x^T diag(coef_c) E_y)_ij: one
         (len(xs), n) x (n, len(ys)) product per output, without the (m, n) kernel matrix.
+
+        Args:
+            axes_m: the grid's axes (xs, ys) [m].
+
+        Returns:
+            The mean, (m, n_out) with m = len(xs) * len(ys).
         """
         along_x, along_y = _axis_factors(axes_m, self.eigen.x_m, self.length_scale_m)
         per_output = (along_x.T[None, :, :] * self.coef.T[:, None, :]) @ along_y  # (n_out, len(xs), len(ys))
         return per_output.reshape(len(per_output), -1).T
 
     def grid_variance(self, axes_m: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """Eq. (2) on the product grid ``axes_m`` (x-major rows, as :func:`grid_rbf_kernel`); (m,).
+        """Eq. (2) on the product grid ``axes_m`` (x-major rows, as :func:`grid_rbf_kernel`).
 
         r^T (R + rho I)^{-1} r = |L^{-1} r|^2 with L L^T = R + rho I: for the one map of a decision a
         triangular factor does half the flops of the eigenvectors in the (m, n) x (n, n) product.
+
+        Args:
+            axes_m: the grid's axes (xs, ys) [m].
+
+        Returns:
+            The variance, (m,), in ``signal_variance``'s unit.
+
+        Raises:
+            numpy.linalg.LinAlgError: R + rho I is not numerically positive definite.
         """
         k_query = grid_rbf_kernel(axes_m, self.eigen.x_m, self.length_scale_m)
         factor = np.linalg.cholesky(self.eigen.gram + self.noise_ratio * np.eye(len(self.coef)))
@@ -209,7 +271,18 @@ class GPFit:
 
 
 def holdout_splits(n: int, n_splits: int, validation_fraction: float, rng: np.random.Generator) -> list[np.ndarray]:
-    """``n_splits`` random validation index sets of round(validation_fraction * n) points (at least 1)."""
+    """Random validation index sets for hold-out CV.
+
+    Args:
+        n: the number of data points.
+        n_splits: the number of sets.
+        validation_fraction: the share of the points in each set; round(validation_fraction * n),
+            at least 1 and at most n - 1.
+        rng: the generator of the draws.
+
+    Returns:
+        ``n_splits`` sorted index arrays.
+    """
     n_val = min(max(1, round(validation_fraction * n)), n - 1)
     return [np.sort(rng.permutation(n)[:n_val]) for _ in range(n_splits)]
 
@@ -230,6 +303,9 @@ class HoldoutCV:
         min_contacts: fewest contacts for which CV is run.
         fallback_length_scale_m: l used below ``min_contacts`` [m].
         fallback_noise_ratio: rho used below ``min_contacts``.
+
+    Raises:
+        ValueError: a grid, count or fraction is out of range.
     """
 
     length_scales_m: tuple[float, ...] = DEFAULT_LENGTH_SCALES_M
@@ -247,9 +323,7 @@ class HoldoutCV:
             if values.ndim != 1 or len(values) == 0 or not np.all(np.isfinite(values) & (values > bound)):
                 raise ValueError(f"HoldoutCV.{name} must be a non-empty sequence of numbers > {bound:g}, got {values}")
         for name, minimum in (("n_splits", 1), ("min_contacts", 3)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-                raise ValueError(f"HoldoutCV.{name} must be an integer >= {minimum}, got {value!r}")
+            check_integer(f"HoldoutCV.{name}", getattr(self, name), minimum=minimum)
         if not 0.0 < self.validation_fraction < 1.0:
             raise ValueError(f"HoldoutCV.validation_fraction must lie in (0, 1), got {self.validation_fraction!r}")
         if not self.fallback_length_scale_m > 0 or not self.fallback_noise_ratio > 1e-10:
@@ -272,6 +346,16 @@ class HoldoutCV:
         :class:`agents.gpr.GPAgentBase`): they are in the training part of every split but never
         validated, so the model is chosen by how well it predicts contacts, and the splits, hence
         the draws from ``rng``, are those of the contacts alone.
+
+        Args:
+            x_m: the inputs, prior sites first, (n, 2) [m].
+            targets: the targets, each (n, n_out_t).
+            losses: the validation loss of each target (:data:`ValidationLoss`).
+            rng: the generator of the splits.
+            n_prior: the prior sites at the start of ``x_m``.
+
+        Returns:
+            The (decomposition, rho) chosen for each target.
         """
         n_contacts = len(x_m) - n_prior
         if n_contacts < self.min_contacts:

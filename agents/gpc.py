@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from agents.base import EnvLike, check_integer
+from agents.base import EnvLike
 from agents.gp import (
     DEFAULT_MODEL_SELECTION,
     GPFit,
@@ -40,6 +40,7 @@ from agents.gp import (
     squared_loss,
 )
 from agents.gpr import GP_PRIOR_SITES_PER_SIDE, GPAgentBase
+from tactile_env.validation import check_choice, check_integer
 from tactile_env.workspace import Workspace
 
 
@@ -53,8 +54,17 @@ def class_band_count(
 ) -> int:
     """Number of classes for a model built on ``n_contacts`` contacts (section III-C.1).
 
-    ``n_classes_initial`` while n_contacts <= ``initial_contacts``, then ``n_classes_step`` more
-    for every further ``step_every_contacts`` contacts begun: 2 for n <= 20, 4 for 21..30, 6 for 31..40.
+    With the defaults: 2 for n <= 20, 4 for 21..30, 6 for 31..40.
+
+    Args:
+        n_contacts: the contacts the model is built on.
+        n_classes_initial: the classes while n_contacts <= ``initial_contacts``.
+        initial_contacts: the contacts up to which ``n_classes_initial`` holds.
+        n_classes_step: the classes added for every further ``step_every_contacts`` contacts begun.
+        step_every_contacts: the contacts per step.
+
+    Returns:
+        The number of classes.
     """
     if n_contacts <= initial_contacts:
         return n_classes_initial
@@ -62,9 +72,16 @@ def class_band_count(
 
 
 def scheduled_band_count(n_contacts: int, band_schedule: Sequence[tuple[int, int]]) -> int:
-    """Number of classes from a table of (fewer_than_contacts, n_classes) rows; the last row holds beyond its end.
+    """Number of classes from a table of (fewer_than_contacts, n_classes) rows.
 
     :data:`AUTHORS_BAND_SCHEDULE` is the authors' code written as such a table.
+
+    Args:
+        n_contacts: the contacts the model is built on.
+        band_schedule: the rows, in increasing ``fewer_than_contacts``.
+
+    Returns:
+        The ``n_classes`` of the first row with n_contacts < fewer_than_contacts; the last row's beyond its end.
     """
     for fewer_than, n_classes in band_schedule:
         if n_contacts < fewer_than:
@@ -73,10 +90,17 @@ def scheduled_band_count(n_contacts: int, band_schedule: Sequence[tuple[int, int
 
 
 def band_labels(z: np.ndarray, n_classes: int) -> np.ndarray:
-    """Band index of each height (section III-C.2); integer array of the shape of ``z``.
+    """Band index of each height (section III-C.2).
 
     [min z, max z] is split into ``n_classes`` equal intervals, closed on the left; max z goes in
     the top band. When all heights are equal there is one band, label 0.
+
+    Args:
+        z: the heights [m], any shape.
+        n_classes: the number of bands.
+
+    Returns:
+        The band index of each height, an integer array of the shape of ``z``.
     """
     z = np.asarray(z, dtype=float)
     if z.size == 0:
@@ -107,6 +131,14 @@ def abs_score_confidence(
     f_c crosses zero, i.e. on that band's boundary); the least certain band gives max_c u_c; the
     confidence is 1 - max_c u_c = min_c |f_c| / max_grid |f_c|. ``bands`` and ``n_classes`` are
     not used. :func:`authors_confidence` is what the released code does.
+
+    Args:
+        scores: the class scores, (m, n_columns).
+        bands: unused (the common signature of :data:`CONFIDENCES`).
+        n_classes: unused.
+
+    Returns:
+        The confidence, (m,) in [0, 1].
     """
     magnitude = np.abs(scores)
     peaks = np.max(magnitude, axis=0)
@@ -134,6 +166,14 @@ def authors_confidence(scores: np.ndarray, bands: np.ndarray, n_classes: int) ->
     1 minus it, so that the argmin of Algorithm 1 is their argmax. Here every band present has a
     column (``bands``, the band index of each): the top band's and those below ``startBin`` are
     left out, as in their code (all columns are used if that leaves none).
+
+    Args:
+        scores: the class scores, (m, n_columns).
+        bands: the band index of each column, (n_columns,).
+        n_classes: the number of classes of the model (their nBins + 1).
+
+    Returns:
+        The confidence, (m,) in [0, 1].
     """
     bands = np.asarray(bands)
     used = (bands >= authors_start_band(n_classes - 1)) & (bands <= n_classes - 2)
@@ -208,7 +248,15 @@ class GPCAgent(GPAgentBase):
     5. the waypoint is the query-grid argmin of (1 - alpha) P_c + alpha P_r; exact ties go to the
        first grid point in x-major order.
 
-    Arguments:
+    Presets: ``"paper"`` (the defaults), ``"no_border_prior"`` (the GPs see the contacts only, as in
+    the first version) and ``"authors_code"`` (the authors' released MATLAB code, each constant
+    cited in :attr:`presets`: alpha 0.025, :data:`AUTHORS_BAND_SCHEDULE`, P_c by
+    :func:`authors_confidence`, min-max scaled variance, the first waypoint at the workspace
+    centre, 316 border prior sites, one hold-out split of 10 %). Their border points lie on the
+    workspace's edge; here they are on the env's prior rectangle, 5 mm outside it.
+
+    Args:
+        workspace, seed: as in :class:`agents.gpr.GPAgentBase`.
         alpha: weight of the exploration map P_r (Algorithm 1, line 0).
         n_classes_initial, initial_contacts, n_classes_step, step_every_contacts: the class-band
             schedule of :func:`class_band_count`.
@@ -225,14 +273,11 @@ class GPCAgent(GPAgentBase):
             border_prior_sites_per_side: as in :class:`agents.gpr.GPAgentBase`; classifier and
             regressor share the hold-out splits and the prior sites.
 
-    Presets: ``"paper"`` (the defaults), ``"no_border_prior"`` (the GPs see the contacts only, as in
-    the first version) and ``"authors_code"`` (the authors' released MATLAB code, each constant
-    cited in :attr:`presets`: alpha 0.025, :data:`AUTHORS_BAND_SCHEDULE`, P_c by
-    :func:`authors_confidence`, min-max scaled variance, the first waypoint at the workspace
-    centre, 316 border prior sites, one hold-out split of 10 %). Their border points lie on the
-    workspace's edge; here they are on the env's prior rectangle, 5 mm outside it.
+    Raises:
+        ValueError: a parameter is out of range or not one of its choices.
+        TypeError: ``border_prior`` is not a bool.
 
-    Attributes set by decisions:
+    Attributes:
         classifier_: the fitted class-score model (:class:`agents.gp.GPFit`), ``None`` while one class.
         classes_: the band indices present, one per column of the class scores.
         gp_: the fitted GP regression of z [m].
@@ -298,10 +343,10 @@ class GPCAgent(GPAgentBase):
         )
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"GPCAgent.alpha must lie in [0, 1], got {alpha!r}")
-        check_integer("GPCAgent.n_classes_initial", n_classes_initial, 1)
-        check_integer("GPCAgent.initial_contacts", initial_contacts, 0)
-        check_integer("GPCAgent.n_classes_step", n_classes_step, 0)
-        check_integer("GPCAgent.step_every_contacts", step_every_contacts, 1)
+        check_integer("GPCAgent.n_classes_initial", n_classes_initial, minimum=1)
+        check_integer("GPCAgent.initial_contacts", initial_contacts, minimum=0)
+        check_integer("GPCAgent.n_classes_step", n_classes_step, minimum=0)
+        check_integer("GPCAgent.step_every_contacts", step_every_contacts, minimum=1)
         if band_schedule is not None:
             rows = [tuple(row) for row in band_schedule]
             ok = bool(rows) and all(len(r) == 2 and int(r[1]) == r[1] and r[1] >= 1 for r in rows)
@@ -310,14 +355,9 @@ class GPCAgent(GPAgentBase):
                     "GPCAgent.band_schedule must be a non-empty sequence of (fewer_than_contacts, n_classes) "
                     f"pairs with increasing contact counts and n_classes >= 1, got {band_schedule!r}"
                 )
-        if confidence not in CONFIDENCES:
-            raise ValueError(f"GPCAgent.confidence must be one of {sorted(CONFIDENCES)}, got {confidence!r}")
-        if variance_scaling not in VARIANCE_SCALINGS:
-            raise ValueError(
-                f"GPCAgent.variance_scaling must be one of {sorted(VARIANCE_SCALINGS)}, got {variance_scaling!r}"
-            )
-        if class_loss not in CLASS_LOSSES:
-            raise ValueError(f"GPCAgent.class_loss must be one of {sorted(CLASS_LOSSES)}, got {class_loss!r}")
+        check_choice("GPCAgent.confidence", confidence, CONFIDENCES)
+        check_choice("GPCAgent.variance_scaling", variance_scaling, VARIANCE_SCALINGS)
+        check_choice("GPCAgent.class_loss", class_loss, CLASS_LOSSES)
         self.alpha = alpha
         self.n_classes_initial = n_classes_initial
         self.initial_contacts = initial_contacts

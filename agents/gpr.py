@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from agents.base import Agent, EnvLike, check_integer
+from agents.base import Agent, EnvLike
 from agents.gp import (
     DEFAULT_MODEL_SELECTION,
     GPFit,
@@ -24,6 +24,7 @@ from agents.gp import (
     squared_loss,
 )
 from tactile_env.surface_estimate import table_prior_xy_m
+from tactile_env.validation import check_bool, check_choice, check_integer
 from tactile_env.workspace import Workspace
 
 #: Table-height prior sites per side of the border rectangle given to the GPs: 19 per side, 76 in
@@ -44,7 +45,14 @@ def _threadpools() -> ThreadpoolController:
 
 @contextlib.contextmanager
 def blas_threads_limited(n_threads: int | None) -> Iterator[None]:
-    """Limit the BLAS libraries' thread pools to ``n_threads`` inside the block (``None``: leave them)."""
+    """Limit the BLAS libraries' thread pools inside the block.
+
+    Args:
+        n_threads: the threads allowed; ``None`` leaves the pools as they are.
+
+    Yields:
+        None, inside the limit.
+    """
     if n_threads is None:
         yield
         return
@@ -55,7 +63,9 @@ def blas_threads_limited(n_threads: int | None) -> Iterator[None]:
 class GPAgentBase(Agent):
     """An agent that starts with uniform random contacts and then decides from GP models.
 
-    Arguments:
+    Args:
+        workspace: the workspace, or an env whose ``.unwrapped.workspace`` is one.
+        seed: seed of the random initial waypoints and of the hold-out splits (see :class:`agents.base.Agent`).
         n_random_initial: number of uniform random contacts before the models take over (the
             paper samples two "to form the initial hypothesis"); at least 1, as a GP needs data.
         model_selection: the hold-out CV grids and splits (:class:`agents.gp.HoldoutCV`).
@@ -79,6 +89,10 @@ class GPAgentBase(Agent):
             ``padBoundingBox`` in the C++ code likewise. Here they come
             :data:`GP_PRIOR_SITES_PER_SIDE` per side; they are never held out in the model
             selection. ``False`` gives the agents of the first version (contacts only).
+
+    Raises:
+        ValueError: a parameter is out of range or not one of its choices.
+        TypeError: ``border_prior`` is not a bool.
     """
 
     def __init__(
@@ -95,20 +109,18 @@ class GPAgentBase(Agent):
     ) -> None:
         super().__init__(workspace, seed=seed)
         owner = type(self).__name__
-        if not isinstance(border_prior, bool | np.bool_):
-            raise ValueError(f"{owner}.border_prior must be True or False, got {border_prior!r}")
-        check_integer(f"{owner}.border_prior_sites_per_side", border_prior_sites_per_side, 1)
-        if first_waypoint not in FIRST_WAYPOINTS:
-            raise ValueError(f"{owner}.first_waypoint must be one of {list(FIRST_WAYPOINTS)}, got {first_waypoint!r}")
-        check_integer(f"{owner}.n_random_initial", n_random_initial, 1)
+        border_prior = check_bool(f"{owner}.border_prior", border_prior)
+        check_integer(f"{owner}.border_prior_sites_per_side", border_prior_sites_per_side, minimum=1)
+        check_choice(f"{owner}.first_waypoint", first_waypoint, FIRST_WAYPOINTS)
+        check_integer(f"{owner}.n_random_initial", n_random_initial, minimum=1)
         if not isinstance(model_selection, HoldoutCV):
             raise ValueError(f"{owner}.model_selection must be an agents.gp.HoldoutCV, got {model_selection!r}")
         if blas_threads is not None:
-            check_integer(f"{owner}.blas_threads", blas_threads, 1)
+            check_integer(f"{owner}.blas_threads", blas_threads, minimum=1)
         self.n_random_initial = n_random_initial
         self.model_selection = model_selection
         self.blas_threads = blas_threads
-        self.border_prior = bool(border_prior)
+        self.border_prior = border_prior
         self.border_prior_sites_per_side = border_prior_sites_per_side
         self.first_waypoint = first_waypoint
 
@@ -147,12 +159,10 @@ class GPRAgent(GPAgentBase):
     (section III-B.3). The prior mean is the table plane z = 0 and sigma^2 the mean square of z
     (:func:`agents.gp.signal_variance_m2`). Exact ties go to the first grid point in x-major order.
 
-    Arguments: those of :class:`GPAgentBase`.
+    Its parameters are those of :class:`GPAgentBase`. Presets: ``"paper"`` (the defaults) and
+    ``"no_border_prior"`` (``border_prior=False``, the ablation: the GP sees the contacts only).
 
-    Presets: ``"paper"`` (the defaults) and ``"no_border_prior"`` (``border_prior=False``, the
-    ablation: the GP sees the contacts only).
-
-    Attributes set by decisions:
+    Attributes:
         gp_: the fitted :class:`agents.gp.GPFit` of the last decision (z in metres).
         last_maps_: ``"variance"`` [m^2] and ``"mean"`` [m] on the query grid.
     """
@@ -162,29 +172,6 @@ class GPRAgent(GPAgentBase):
         "no_border_prior": {"border_prior": False},
     }
     score_map: ClassVar[str | None] = "variance"
-
-    def __init__(
-        self,
-        workspace: Workspace | EnvLike,
-        *,
-        seed: int | None = None,
-        n_random_initial: int = 2,
-        model_selection: HoldoutCV = DEFAULT_MODEL_SELECTION,
-        blas_threads: int | None = 1,
-        border_prior: bool = True,
-        border_prior_sites_per_side: int = GP_PRIOR_SITES_PER_SIDE,
-        first_waypoint: str = "random",
-    ) -> None:
-        super().__init__(
-            workspace,
-            seed=seed,
-            n_random_initial=n_random_initial,
-            model_selection=model_selection,
-            blas_threads=blas_threads,
-            border_prior=border_prior,
-            border_prior_sites_per_side=border_prior_sites_per_side,
-            first_waypoint=first_waypoint,
-        )
 
     def _model_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         x_m, z_m, n_prior = self._training_data(contacts_m)

@@ -87,7 +87,7 @@ def test_the_preset_holds_out_one_split_of_a_tenth() -> None:
     [
         ("first_waypoint", "corner", "first_waypoint must be one of"),
         ("variance_scaling", "log", "variance_scaling must be one of"),
-        ("border_prior_sites_per_side", 0, "border_prior_sites_per_side must be an integer >= 1"),
+        ("border_prior_sites_per_side", 0, "border_prior_sites_per_side must be a positive integer"),
     ],
 )
 def test_bad_preset_parameters_are_refused(parameter: str, value: object, message: str) -> None:

@@ -97,5 +97,5 @@ def test_too_few_contacts_fall_back_whatever_the_prior_size() -> None:
 
 @pytest.mark.parametrize("value", ["yes", 1, None])
 def test_border_prior_must_be_a_bool(value: object) -> None:
-    with pytest.raises(ValueError, match="border_prior must be True or False"):
+    with pytest.raises(TypeError, match="border_prior must be True or False"):
         agents.make("gpc", WORKSPACE, border_prior=value)
