@@ -505,6 +505,8 @@ def test_urdf_collision_geometry_is_placed_by_origins_and_fixed_joints(tmp_path:
         ('filename="meshes/', 'filename="package://thing/meshes/', "relative"),
         ('size="0.04 0.03 0.02"', 'size="0.04 0.03"', "3 finite numbers"),
         ('size="0.04 0.03 0.02"', 'size="0.04 0 0.02"', "> 0"),
+        ('<link name="top">', "<link>", "a <link> has no name"),
+        ('<parent link="base"/>', "", "must join two declared links"),
     ],
 )
 def test_urdf_with_unsupported_content_is_refused(tmp_path: Path, old: str, new: str, message: str) -> None:

@@ -107,12 +107,40 @@ def make_object(
 ) -> ObjectMesh:
     """Build the object named by ``spec``, resting on the table inside ``workspace``.
 
+    Mesh files. A mesh of more than :data:`~tactile_env.objects.simplification.MAX_MESH_FACES`
+    triangles is first simplified to at most that many by vertex clustering, which keeps
+    flat faces, sharp edges and corners, and stays inside the file's bounding box with its
+    lowest point at the file's; the simplified mesh is the object, simulated and scanned
+    alike.
+
+    With ``fit=True`` the mesh is turned onto its most probable stable resting pose (the
+    quasi-static drop model of trimesh ``compute_stable_poses``, on the convex hull; the
+    centre of mass is that of the solid if the mesh is a closed volume, else that of its
+    convex hull). If no stable pose can be computed the file's orientation is kept, with a
+    ``RuntimeWarning``. It is then turned about z so its footprint's smallest bounding
+    rectangle is axis-aligned, long side along x, scaled uniformly so the footprint fills
+    at most 70 % of the workspace in x and in y and the height is at most min(50 mm,
+    0.83 * height_m) (unless ``scale`` is given), centred in x and y at the workspace
+    centre and lowered to min z = 0.
+
+    With ``fit=False`` the coordinates (times ``scale`` if given) are used as they are and
+    must lie in the workspace box, resting on the table: x, y inside the rectangle,
+    0 <= z <= height_m and min z = 0, each within 1e-6 m.
+
+    A .urdf file is read as one static object: the ``<collision>`` geometries of all links
+    (box, cylinder, sphere, and mesh files relative to the URDF's folder, with their
+    ``scale``), each placed by its collision ``<origin xyz rpy>`` in its link frame, links
+    placed by the ``<origin>`` of the fixed joints along the chain from the root link (a
+    link without a parent joint is at the identity). Visual geometry is ignored. Anything
+    else that shapes the collision geometry (a link without a name, non-fixed joints, other geometry types,
+    ``package://`` mesh paths, non-positive sizes) raises ``ValueError``.
+
     Args:
         spec: one of
 
             * a built-in name, one of :data:`~tactile_env.objects.builtins.OBJECT_NAMES`
               (sizes in :mod:`tactile_env.objects.builtins`), centred in the workspace;
-            * a path ending in .obj, .stl or .urdf (any case), see "Mesh files" below;
+            * a path ending in .obj, .stl or .urdf (any case), see "Mesh files" above;
             * "random" / "random-test": a new shape of the train / test family, shape number
               ``k = rng.integers(2**31)``, named f"random:train:{k}" / f"random:test:{k}";
             * "random:SEED" / "random-test:SEED" (SEED an integer >= 0): shape number SEED of
@@ -125,35 +153,6 @@ def make_object(
             or take its coordinates as metres in the workspace frame (False).
         scale: mesh files only: a uniform scale factor (> 0) applied to the file's units,
             replacing the automatic one; the mesh is still rested and centred if ``fit``.
-
-    Mesh files:
-        A mesh of more than :data:`~tactile_env.objects.simplification.MAX_MESH_FACES`
-        triangles is first simplified to at most that many by vertex clustering, which keeps
-        flat faces, sharp edges and corners, and stays inside the file's bounding box with its
-        lowest point at the file's; the simplified mesh is the object, simulated and scanned
-        alike.
-
-        With ``fit=True`` the mesh is turned onto its most probable stable resting pose (the
-        quasi-static drop model of trimesh ``compute_stable_poses``, on the convex hull; the
-        centre of mass is that of the solid if the mesh is a closed volume, else that of its
-        convex hull). If no stable pose can be computed the file's orientation is kept, with a
-        ``RuntimeWarning``. It is then turned about z so its footprint's smallest bounding
-        rectangle is axis-aligned, long side along x, scaled uniformly so the footprint fills
-        at most 70 % of the workspace in x and in y and the height is at most min(50 mm,
-        0.83 * height_m) (unless ``scale`` is given), centred in x and y at the workspace
-        centre and lowered to min z = 0.
-
-        With ``fit=False`` the coordinates (times ``scale`` if given) are used as they are and
-        must lie in the workspace box, resting on the table: x, y inside the rectangle,
-        0 <= z <= height_m and min z = 0, each within 1e-6 m.
-
-        A .urdf file is read as one static object: the ``<collision>`` geometries of all links
-        (box, cylinder, sphere, and mesh files relative to the URDF's folder, with their
-        ``scale``), each placed by its collision ``<origin xyz rpy>`` in its link frame, links
-        placed by the ``<origin>`` of the fixed joints along the chain from the root link (a
-        link without a parent joint is at the identity). Visual geometry is ignored. Anything
-        else that shapes the collision geometry (non-fixed joints, other geometry types,
-        ``package://`` mesh paths, non-positive sizes) raises ``ValueError``.
 
     Returns:
         The object in the workspace frame [m]. Face winding of mesh files is made consistent
