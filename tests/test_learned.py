@@ -1,6 +1,6 @@
 """agents.learned and the parts of it in agents/: the shipped policy, models saved before the
 extractor moved (``train.features.TactileExtractor``), the files a learned agent reads, and
-agents/ standing on its own (nothing of train/ or tactile_bench/, torch only when a policy loads)."""
+agents/ standing on its own (torch only when a policy loads; tests/test_layering.py checks its imports)."""
 
 from __future__ import annotations
 
@@ -154,24 +154,6 @@ def test_the_shipped_policy_files_are_package_data():
     for path in SHIPPED_POLICY.parent.iterdir():
         relative = path.relative_to(REPO / "agents").as_posix()
         assert any(fnmatch.fnmatch(relative, pattern) for pattern in patterns), relative
-
-
-def _imported_modules(package: Path) -> set[str]:
-    """The top-level packages that the modules of ``package`` import (at any depth of the code)."""
-    found = set()
-    for source in package.glob("*.py"):
-        for node in ast.walk(ast.parse(source.read_text(), filename=str(source))):
-            if isinstance(node, ast.Import):
-                found.update(alias.name.partition(".")[0] for alias in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                found.add(node.module.partition(".")[0])
-    return found
-
-
-def test_agents_import_nothing_of_train_or_tactile_bench():
-    imported = _imported_modules(REPO / "agents")
-    assert "agents" in imported and "tactile_env" in imported  # the scan sees the imports
-    assert not imported & {"train", "tactile_bench"}
 
 
 def _run_python(code: str) -> str:
