@@ -34,6 +34,8 @@ from train.checkpoints import checkpoints
 from train.cli import main, parser
 from train.config import EXTRACTOR_CLASS_PATHS, algo_kwargs, read_policy_kwargs_string, resolve, resolve_policy_kwargs
 from train.envs import ObjectSampler, make_vec_env
+from train.plot import EPISODE_COLUMNS, training_episodes
+from train.plot import main as plot_main
 from train.run import read_config, train
 
 REPO = Path(__file__).resolve().parent.parent
@@ -332,6 +334,15 @@ def test_a_run_directory_holds_model_config_checkpoints_and_curve(run_dir):
     rows = list(csv.DictReader((run_dir / "evaluations.csv").open()))
     assert [int(row["timesteps"]) for row in rows] == [0, 128, 256]
     assert float(rows[-1]["mean_final_rmse_mm"]) > 0.0
+
+
+def test_the_training_curve_is_drawn_into_a_png_beside_the_episodes_csv(run_dir, tmp_path):
+    png, episodes_csv = tmp_path / "curve.png", tmp_path / "episodes.csv"
+    plot_main([str(run_dir), "--png", str(png), "--csv", str(episodes_csv)])
+    assert png.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    rows = list(csv.DictReader(episodes_csv.open()))
+    assert list(rows[0]) == list(EPISODE_COLUMNS)
+    assert len(rows) == len(training_episodes(run_dir)) > 0
 
 
 def test_the_learned_agent_loads_the_policy_and_plays_an_episode(run_dir):

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tactile_bench.figure_style import new_figure, save_figure
+
 EPISODE_COLUMNS = ("timesteps", "return_mm", "final_rmse_mm", "start_rmse_mm")
 
 
@@ -84,14 +86,10 @@ def plot(run_dir: Path, png_path: Path, window: int = 20) -> None:
         png_path: The PNG to write.
         window: Episodes of the moving mean of the training panel.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")  # files only, no display
-    import matplotlib.pyplot as plt
-
     episodes = training_episodes(run_dir)
     steps, held_out = held_out_curve(run_dir)
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    figure = new_figure(figsize=(10, 3.8), layout="constrained")
+    left, right = figure.subplots(1, 2)
     if len(episodes):
         left.plot(episodes[:, 0], episodes[:, 2], ".", ms=3, alpha=0.4, color="tab:blue")
         if len(episodes) >= window:
@@ -103,8 +101,7 @@ def plot(run_dir: Path, png_path: Path, window: int = 20) -> None:
     right.set(xlabel="env steps", ylabel="mean final RMSE [mm]", title="held-out objects (deterministic)")
     for axis in (left, right):
         axis.grid(alpha=0.3)
-    fig.savefig(png_path, dpi=110)
-    plt.close(fig)
+    save_figure(figure, png_path)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
