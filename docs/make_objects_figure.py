@@ -11,15 +11,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from matplotlib.figure import Figure
 
+from tactile_bench.figure_style import new_figure, save_figure
 from tactile_env.objects import OBJECT_NAMES, make_object
 from tactile_env.workspace import Workspace
 
 
 def main(output: Path) -> None:
     workspace = Workspace()
-    figure = Figure(figsize=(12, 7))  # no pyplot: renders without a display
+    figure = new_figure(figsize=(12, 7))  # [in]
     for index, name in enumerate(OBJECT_NAMES):
         obj = make_object(name, workspace)
         vertices_mm = obj.vertices_m * 1e3
@@ -45,7 +45,7 @@ def main(output: Path) -> None:
         low, high = obj.bounds_m * 1e3
         ax.set_title(f"{name}: {high[0] - low[0]:.1f} x {high[1] - low[1]:.1f} x {obj.height_m * 1e3:.1f} mm")
     figure.tight_layout()
-    figure.savefig(output, dpi=120)
+    save_figure(figure, output)
     print(f"wrote {output}")
 
 

@@ -8,10 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 from PIL import Image
 
+from agents import AgentSpec
 from tactile_bench import cli, runner
-from tactile_bench.figure_style import SAVE_DPI, new_figure, save_figure
+from tactile_bench.figure_style import SAVE_DPI, new_figure, rgb_pixels, save_figure
+from tactile_bench.video import run_and_show
 from tactile_env.env import TactileExploreEnv
 from tactile_env.workspace import Workspace
 
@@ -87,6 +90,24 @@ def test_figures_are_drawn_by_agg_and_saved_at_one_resolution(tmp_path: Path) ->
     assert isinstance(figure.canvas, FigureCanvasAgg)
     with Image.open(save_figure(figure, tmp_path / "line.png")) as image:
         assert image.size == (2 * SAVE_DPI, 1 * SAVE_DPI)
+
+
+def test_a_figure_is_drawn_into_rgb_pixels_only_on_its_agg_canvas() -> None:
+    figure = new_figure(figsize=(2, 1), dpi=50)  # [in], [dots per inch]
+    figure.subplots().plot([0, 1], [1, 0], color="red", linewidth=4, antialiased=False)
+    pixels = rgb_pixels(figure)
+    assert pixels.shape == (50, 100, 3) and pixels.dtype == np.uint8
+    assert (pixels == [255, 0, 0]).all(axis=2).any()  # the red line is drawn
+    with pytest.raises(TypeError, match="Agg canvas"):
+        rgb_pixels(Figure())
+
+
+def test_the_video_of_an_episode_is_a_gif_of_its_frames(tmp_path: Path) -> None:
+    path = tmp_path / "episode.gif"
+    rows = run_and_show(AgentSpec.parse("random"), "arch", 3, 0, str(path))
+    assert [row["step"] for row in rows] == [1, 2, 3]
+    with Image.open(path) as gif:
+        assert gif.n_frames == 4  # one before each contact and the last
 
 
 def test_the_pre_scan_reads_each_object_once_without_an_env(monkeypatch) -> None:
