@@ -84,7 +84,6 @@ class ContactPoint:
     body: str
     position_on_finger_m: np.ndarray
     position_on_body_m: np.ndarray
-    normal_on_body: np.ndarray
     distance_m: float
 
 
@@ -241,7 +240,6 @@ class Simulation:
                         body=name,
                         position_on_finger_m=np.array(row[5]),
                         position_on_body_m=np.array(row[6]),
-                        normal_on_body=np.array(row[7]),
                         distance_m=float(row[8]),
                     )
                 )

@@ -147,6 +147,10 @@ class HeldOutEvalCallback(BaseCallback):
 
     Raises:
         ValueError: ``objects`` is empty.
+
+    Attributes:
+        timesteps_: the env steps of each evaluation so far.
+        final_rmse_: the final RMSE of each evaluation so far, (n_objects,) each [mm].
     """
 
     def __init__(
@@ -170,7 +174,6 @@ class HeldOutEvalCallback(BaseCallback):
         self.stop = stop
         self.timesteps_: list[int] = []
         self.final_rmse_: list[np.ndarray] = []
-        self.start_rmse_: np.ndarray | None = None
 
     @property
     def npz_path(self) -> Path:
@@ -193,7 +196,6 @@ class HeldOutEvalCallback(BaseCallback):
                 kept = data["timesteps"] <= self.model.num_timesteps
                 self.timesteps_ = [int(t) for t in data["timesteps"][kept]]
                 self.final_rmse_ = list(data["final_rmse"][kept])
-                self.start_rmse_ = data["start_rmse"]
 
     def _stopping(self) -> bool:
         return self.stop is not None and self.stop.signal_received_ is not None
@@ -225,7 +227,6 @@ class HeldOutEvalCallback(BaseCallback):
         )
         self.timesteps_.append(int(self.num_timesteps))
         self.final_rmse_.append(final)
-        self.start_rmse_ = start
         mean = float(np.mean(final))
         self.logger.record("eval/mean_final_rmse_mm", mean)
         if self.verbose:
