@@ -105,7 +105,15 @@ def signal_variance_m2(z_m: np.ndarray) -> float:
 
 
 def squared_loss(targets: np.ndarray, predictions: np.ndarray) -> np.ndarray:
-    """Mean squared validation error; criteria (..., 1)."""
+    """Mean squared validation error.
+
+    Args:
+        targets: the held-out targets, (..., n_val, n_out).
+        predictions: their predictions, broadcast against ``targets``.
+
+    Returns:
+        The criteria, (..., 1).
+    """
     return np.mean((predictions - targets) ** 2, axis=(-2, -1))[..., None]
 
 
@@ -117,7 +125,13 @@ def _class_criteria(targets: np.ndarray, predictions: np.ndarray) -> tuple[np.nd
 def misclassification_loss(targets: np.ndarray, predictions: np.ndarray) -> np.ndarray:
     """Misclassification rate of eq. (4), then the squared loss as tie-break; criteria (..., 2).
 
-    ``targets`` are the class codes of section III-B.2 (+1 at the class, -1 elsewhere).
+    Args:
+        targets: the held-out class codes of section III-B.2 (+1 at the class, -1 elsewhere),
+            (..., n_val, n_classes).
+        predictions: their predicted scores, broadcast against ``targets``.
+
+    Returns:
+        The criteria, (..., 2).
     """
     return np.stack(_class_criteria(targets, predictions), axis=-1)
 
@@ -128,6 +142,13 @@ def code_squared_loss(targets: np.ndarray, predictions: np.ndarray) -> np.ndarra
     The squared loss sees how well the scores are calibrated, not only their argmax: on a few
     validation points the misclassification rate ties often and then favours near nearest-neighbour
     models (l of the order of the query spacing) whose scores vanish a few l from every contact.
+
+    Args:
+        targets: the held-out class codes, (..., n_val, n_classes).
+        predictions: their predicted scores, broadcast against ``targets``.
+
+    Returns:
+        The criteria, (..., 2).
     """
     error, squared = _class_criteria(targets, predictions)
     return np.stack([squared, error], axis=-1)
@@ -153,13 +174,29 @@ class KernelEigen:
 
     @classmethod
     def of(cls, x_m: np.ndarray, length_scale_m: float) -> KernelEigen:
-        """The decomposition of the Gram matrix of ``x_m`` (n, 2) [m] at length scale ``length_scale_m`` [m]."""
+        """The decomposition of the Gram matrix of ``x_m`` at one length scale.
+
+        Args:
+            x_m: the training inputs (n, 2) [m].
+            length_scale_m: l of eq. (3) [m].
+
+        Returns:
+            The decomposition.
+        """
         gram = rbf_kernel(x_m, x_m, length_scale_m)
         eigvals, eigvecs = np.linalg.eigh(gram)
         return cls(x_m, float(length_scale_m), gram, np.clip(eigvals, 0.0, None), eigvecs)
 
     def solve(self, y: np.ndarray, noise_ratio: float) -> np.ndarray:
-        """(R + rho I)^{-1} y for y (n, n_out)."""
+        """(R + rho I)^{-1} y.
+
+        Args:
+            y: the targets, (n, n_out).
+            noise_ratio: rho.
+
+        Returns:
+            The solution, (n, n_out).
+        """
         q = self.eigvecs
         return q @ ((q.T @ y) / (self.eigvals + noise_ratio)[:, None])
 

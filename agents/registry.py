@@ -34,10 +34,20 @@ PATH_AGENT = "learned"
 
 
 def make(name: str, env_or_workspace: Workspace | EnvLike, *, preset: str | None = None, **params: Any) -> Agent:
-    """The agent ``name`` for a Workspace or an env (anything with ``.unwrapped.workspace``).
+    """The agent ``name`` for a workspace or an env.
 
-    ``preset`` names one of the agent class's ``presets``; explicit ``params`` override it.
-    An unknown name raises ValueError, an unknown parameter TypeError; both list what is allowed.
+    Args:
+        name: a key of :data:`AGENTS`.
+        env_or_workspace: a :class:`Workspace`, or an env (anything with ``.unwrapped.workspace``).
+        preset: one of the agent class's ``presets``; None for the defaults.
+        **params: parameters of the agent's ``__init__``; they override the preset's.
+
+    Returns:
+        The agent.
+
+    Raises:
+        ValueError: an unknown name or preset (the message lists the allowed ones), or a bad value.
+        TypeError: an unknown parameter (the message lists the allowed ones).
     """
     cls = agent_class(name)
     unknown = sorted(set(params) - set(cls.param_names()))
@@ -102,7 +112,15 @@ class AgentSpec:
         return f"{agent_class(self.name).__name__}({params})"
 
     def make(self, env_or_workspace: Workspace | EnvLike, seed: int | None = None) -> Agent:
-        """The agent, seeded with ``seed``."""
+        """The agent this spec names.
+
+        Args:
+            env_or_workspace: a :class:`Workspace`, or an env (anything with ``.unwrapped.workspace``).
+            seed: the agent's seed.
+
+        Returns:
+            The agent.
+        """
         if self.name == PATH_AGENT:
             return make(self.name, env_or_workspace, seed=seed, **self.params())
         return make(self.name, env_or_workspace, seed=seed, preset=self.argument)

@@ -30,7 +30,16 @@ BOX_HEIGHT_M = 0.03
 
 
 def box_contacts_m(workspace: Workspace, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` contacts (n, 3) [m] on a box standing on the table, at uniform random (x, y)."""
+    """Contacts on a box standing on the table, at uniform random (x, y).
+
+    Args:
+        workspace: the workspace the (x, y) are drawn in.
+        n: the number of contacts.
+        rng: the generator of the draws.
+
+    Returns:
+        The contacts, (n, 3) [m].
+    """
     xy = rng.uniform(workspace.low_xy_m, workspace.high_xy_m, size=(n, 2))
     x0, x1, y0, y1 = BOX_M
     inside = (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
@@ -38,7 +47,16 @@ def box_contacts_m(workspace: Workspace, n: int, rng: np.random.Generator) -> np
 
 
 def median_decision_ms(agent: agents.Agent, obs: dict[str, np.ndarray], repeats: int) -> tuple[float, float]:
-    """Median wall-clock and CPU time of one decision [ms]."""
+    """Median wall-clock and CPU time of one decision.
+
+    Args:
+        agent: the agent.
+        obs: the observation it decides on.
+        repeats: the decisions timed (after one warm-up).
+
+    Returns:
+        The wall-clock and the CPU time [ms].
+    """
     agent.reset()
     agent.predict(obs)  # warm-up: caches, lazy imports
     wall, cpu = [], []

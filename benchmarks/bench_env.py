@@ -32,6 +32,13 @@ def step_breakdown(object_name: str, episodes: int) -> dict[str, dict[int, list[
 
     The estimate update (``SurfaceEstimate.add``) is the incremental reconstruction and the RMSE
     after it; the RMSE alone is timed beside it, so the reconstruction's share is the difference.
+
+    Args:
+        object_name: the object.
+        episodes: the episodes timed.
+
+    Returns:
+        By part, then by checkpoint (contacts), the times [ms].
     """
     parts = ("tap", "estimate", "rmse", "step", "full_recompute")
     times: dict[str, dict[int, list[float]]] = {part: {n: [] for n in CHECKPOINTS} for part in parts}
@@ -66,7 +73,15 @@ def step_breakdown(object_name: str, episodes: int) -> dict[str, dict[int, list[
 
 
 def construction_and_reset(object_name: str, repeats: int) -> tuple[list[float], list[float], float]:
-    """Times [ms] of env construction, of reset with the ground truth cached, and of the first reset."""
+    """Times of env construction, of reset with the ground truth cached, and of the first reset.
+
+    Args:
+        object_name: the object.
+        repeats: the constructions and resets timed.
+
+    Returns:
+        The construction times, the cached reset times, and the first construction and reset together [ms].
+    """
     first_env, first_ms = _timed(TactileExploreEnv, object_name)
     _, first_reset_ms = _timed(first_env.reset)
     first_env.close()
@@ -84,7 +99,15 @@ def construction_and_reset(object_name: str, repeats: int) -> tuple[list[float],
 
 
 def switching_resets(object_names: tuple[str, str], repeats: int) -> list[float]:
-    """Times [ms] of resets that change the object, both ground truths already cached."""
+    """Times of resets that change the object, both ground truths already cached.
+
+    Args:
+        object_names: the two objects, alternated.
+        repeats: the resets timed.
+
+    Returns:
+        The times [ms].
+    """
     env = TactileExploreEnv(object_names[0])
     for name in object_names:
         env.reset(options={"object": name})

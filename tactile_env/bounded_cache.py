@@ -45,7 +45,12 @@ class BoundedCache(Generic[KeyT, ValueT]):
             return value
 
     def put(self, key: KeyT, value: ValueT) -> None:
-        """Store ``value`` under ``key`` as the most recently used, then drop entries past the bound."""
+        """Store ``value`` under ``key`` as the most recently used, then drop entries past the bound.
+
+        Args:
+            key: the entry's key.
+            value: the value to keep.
+        """
         with self._lock:
             self._entries[key] = value
             self._entries.move_to_end(key)

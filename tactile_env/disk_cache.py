@@ -68,9 +68,13 @@ def max_bytes(value: int | None = None) -> int:
 def write_atomically(path: Path, write: Callable[[io.BufferedWriter], object]) -> None:
     """Create or replace ``path`` with what ``write`` writes into the binary stream it is given.
 
-    ``write``'s return value (a byte count, say) is ignored.
+    Args:
+        path: the file to write.
+        write: writes the file's content into the stream; its return value (a byte count, say)
+            is ignored.
 
-    Raises the ``OSError`` of a failed write or rename; the temporary file is then removed.
+    Raises:
+        OSError: the write or the rename failed; the temporary file is then removed.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
     # Unique per writer: two writers of one path never write into the same temporary file.
@@ -157,7 +161,16 @@ class FolderInfo(TypedDict):
 
 
 def folder_info(folder: Path, pattern: str, limit_bytes: int) -> FolderInfo:
-    """The files matching ``pattern`` in ``folder``: ``{"cache_dir", "n_files", "total_bytes", "max_bytes"}``."""
+    """The files matching ``pattern`` in ``folder``.
+
+    Args:
+        folder: the cache folder; a missing one is empty.
+        pattern: the glob of the cache's files.
+        limit_bytes: the folder's limit, reported as ``max_bytes`` [bytes].
+
+    Returns:
+        The folder, its file count, their total size and the limit.
+    """
     entries = _entries(folder, pattern)
     return {
         "cache_dir": folder,
@@ -168,7 +181,15 @@ def folder_info(folder: Path, pattern: str, limit_bytes: int) -> FolderInfo:
 
 
 def remove_files(folder: Path, pattern: str) -> int:
-    """Remove the files matching ``pattern`` in ``folder``; returns how many were removed."""
+    """Remove the files matching ``pattern`` in ``folder``.
+
+    Args:
+        folder: the cache folder.
+        pattern: the glob of the cache's files.
+
+    Returns:
+        How many files were removed.
+    """
     removed = 0
     for path in folder.glob(pattern):
         with contextlib.suppress(FileNotFoundError):

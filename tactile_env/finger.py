@@ -92,12 +92,28 @@ class FingerConfig:
         return 0.5 * self.length_m, 0.5 * self.width_m
 
     def pad_height_m(self, u_m: np.ndarray, v_m: np.ndarray) -> np.ndarray:
-        """Height of the pad surface above its lowest point at pad coordinates (u, v) [m]."""
+        """Height of the pad surface above its lowest point.
+
+        Args:
+            u_m: pad coordinate u, along the pad's length [m], any shape.
+            v_m: pad coordinate v, along its width [m], the shape of ``u_m``.
+
+        Returns:
+            The heights [m], the shape of ``u_m``.
+        """
         a, b = self.semi_axes_m
         return self.pad_sag_m * ((np.asarray(u_m) / a) ** 2 + (np.asarray(v_m) / b) ** 2)
 
     def hull_vertices_m(self, rings: int = 4, segments: int = 16) -> np.ndarray:
-        """Vertices whose convex hull is the fingertip, in its frame, shape (n, 3) [m]."""
+        """Vertices whose convex hull is the fingertip, in its frame.
+
+        Args:
+            rings: the elliptic rings sampled on the pad, from the centre out.
+            segments: the points on each ring (and on the top rim).
+
+        Returns:
+            The vertices, (1 + (rings + 1) * segments, 3) [m].
+        """
         a, b = self.semi_axes_m
         angles = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
         points = [np.zeros((1, 3))]

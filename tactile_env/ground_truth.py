@@ -239,7 +239,16 @@ def scan_object_spec(
 def check_scan_arguments(
     workspace: Any, finger: Any, contact_report: Any, spacing_m: Any
 ) -> tuple[Workspace, FingerConfig]:
-    """The checks of the scan's arguments (the env's too); returns the workspace and finger, defaults filled in.
+    """The checks of the scan's arguments (the env's too).
+
+    Args:
+        workspace: a :class:`Workspace`, or None for the default.
+        finger: a :class:`FingerConfig`, or None for the default.
+        contact_report: a key of :data:`tactile_env.finger.CONTACT_REPORTS`.
+        spacing_m: the scan's grid spacing [m].
+
+    Returns:
+        The workspace and the finger, defaults filled in.
 
     Raises:
         TypeError: ``workspace`` or ``finger`` is neither None nor of its type.
@@ -303,8 +312,14 @@ def clear_cache(cache_dir: Path | None = None) -> int:
 def compute_ground_truth(finger: Finger, spacing_m: float, contact_report: str = "surface") -> GroundTruth:
     """Scan the object with noise-free taps on the grid and interpolate onto the query grid.
 
-    ``contact_report`` (:data:`tactile_env.finger.CONTACT_REPORTS`) picks which position of each
-    tap is the scan's contact: the touched surface point, or the fingertip at detection.
+    Args:
+        finger: the finger, in the scene of the object.
+        spacing_m: the scan's grid spacing [m].
+        contact_report: a key of :data:`tactile_env.finger.CONTACT_REPORTS`: which position of
+            each tap is the scan's contact, the touched surface point or the fingertip at detection.
+
+    Returns:
+        The scan and the surface it gives on the query grid.
     """
     workspace = finger.workspace
     nodes = scan_grid_xy_m(workspace, spacing_m)

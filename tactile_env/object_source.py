@@ -106,9 +106,17 @@ def _check_object_spec(spec: Any) -> str:
 
 
 def posed(mesh: ObjectMesh, yaw_rad: float, offset_xy_m: np.ndarray, workspace: Workspace) -> ObjectMesh:
-    """The mesh turned by ``yaw_rad`` about the vertical through its footprint centre, then shifted.
+    """The mesh turned about the vertical through its footprint centre, then shifted.
 
-    The shift (x, y) [m] is reduced where needed so that the object stays inside the workspace.
+    Args:
+        mesh: the object.
+        yaw_rad: the turn about z [rad].
+        offset_xy_m: the shift (x, y) [m], reduced where needed so that the object stays inside
+            the workspace.
+        workspace: the workspace the object must stay in.
+
+    Returns:
+        The posed object.
     """
     centre = 0.5 * (mesh.vertices_m[:, :2].min(axis=0) + mesh.vertices_m[:, :2].max(axis=0))
     cos, sin = math.cos(yaw_rad), math.sin(yaw_rad)

@@ -28,7 +28,15 @@ from tactile_env.workspace import Workspace
 
 
 def observation_space(workspace: Workspace, max_contacts: int) -> spaces.Dict:
-    """The Dict space described in the module docstring."""
+    """The Dict space described in the module docstring.
+
+    Args:
+        workspace: the workspace (its query grid sets the maps' size).
+        max_contacts: the rows of ``contacts`` and ``contact_mask``.
+
+    Returns:
+        The observation space.
+    """
     n = workspace.query_grid_n
     return spaces.Dict(
         {
@@ -71,7 +79,15 @@ def build_observation(
 
 
 def nearest_query_indices(xy_m: np.ndarray, workspace: Workspace) -> np.ndarray:
-    """The index (x-major, i * N + j) of the query point nearest to each point of ``xy_m`` (k, 2) [m], shape (k,)."""
+    """The query point nearest to each point.
+
+    Args:
+        xy_m: the points (k, 2) [m].
+        workspace: the workspace whose query grid is searched.
+
+    Returns:
+        The index (x-major, i * N + j) of each one's nearest query point, (k,).
+    """
     n = workspace.query_grid_n
     i = np.clip(np.rint(xy_m[:, 0] / workspace.size_x_m * (n - 1)), 0, n - 1).astype(np.int64)
     j = np.clip(np.rint(xy_m[:, 1] / workspace.size_y_m * (n - 1)), 0, n - 1).astype(np.int64)
@@ -79,7 +95,16 @@ def nearest_query_indices(xy_m: np.ndarray, workspace: Workspace) -> np.ndarray:
 
 
 def encode_contacts(contacts_m: np.ndarray, workspace: Workspace, max_contacts: int) -> tuple[np.ndarray, np.ndarray]:
-    """Contacts (n, 3) [m] -> the padded ``contacts`` and ``contact_mask`` entries."""
+    """The padded ``contacts`` and ``contact_mask`` entries of the observation.
+
+    Args:
+        contacts_m: the contacts (n, 3) [m].
+        workspace: the workspace the contacts are normalised by.
+        max_contacts: the rows of the entries.
+
+    Returns:
+        ``contacts`` (max_contacts * 3,) and ``contact_mask`` (max_contacts,), float32.
+    """
     n = len(contacts_m)
     encoded = np.zeros((max_contacts, 3), dtype=np.float32)
     mask = np.zeros(max_contacts, dtype=np.float32)
@@ -92,7 +117,15 @@ def encode_contacts(contacts_m: np.ndarray, workspace: Workspace, max_contacts: 
 
 
 def decode_contacts(obs: Mapping[str, np.ndarray], workspace: Workspace) -> np.ndarray:
-    """The contacts held in one (unbatched) observation, shape (n_contacts, 3) [m]."""
+    """The contacts held in one (unbatched) observation.
+
+    Args:
+        obs: the observation.
+        workspace: the workspace the contacts were normalised by.
+
+    Returns:
+        The contacts, (n_contacts, 3) [m].
+    """
     mask = np.asarray(obs["contact_mask"]) > 0.5
     rows = np.asarray(obs["contacts"], dtype=float).reshape(-1, 3)[mask]
     xy_m = workspace.action_to_xy_m(rows[:, :2])

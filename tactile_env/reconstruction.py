@@ -100,9 +100,16 @@ def natural_neighbour(
 
 
 def rmse_mm(surface_z_m: np.ndarray, reference_z_m: np.ndarray) -> float:
-    """Root mean squared error between two surfaces sampled on the same grid, in millimetres.
+    """Root mean squared error between two surfaces sampled on the same grid.
 
     The paper's metric (section V-A, Fig. 7): both surfaces evaluated on the 80 x 80 query grid.
+
+    Args:
+        surface_z_m: one surface's heights [m].
+        reference_z_m: the other's, of the same shape [m].
+
+    Returns:
+        The RMSE [mm].
     """
     difference_m = np.asarray(surface_z_m, dtype=float) - np.asarray(reference_z_m, dtype=float)
     return float(np.sqrt(np.mean(difference_m**2)) * 1000.0)
@@ -111,7 +118,16 @@ def rmse_mm(surface_z_m: np.ndarray, reference_z_m: np.ndarray) -> float:
 def merge_duplicates(
     xy: np.ndarray, z: np.ndarray, tolerance_m: float = DUPLICATE_TOLERANCE_M
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Merge sites closer than ``tolerance_m``, averaging their z; order of first occurrence is kept."""
+    """Merge sites closer than ``tolerance_m``, averaging their z; order of first occurrence is kept.
+
+    Args:
+        xy: the sites (n, 2) [m].
+        z: their values (n,).
+        tolerance_m: the distance under which two sites are one [m].
+
+    Returns:
+        The merged sites (k, 2) and their mean values (k,).
+    """
     if len(xy) < 2:
         return xy, z
     pairs = cKDTree(xy).query_pairs(tolerance_m, output_type="ndarray")
@@ -193,7 +209,15 @@ class IncrementalNaturalNeighbour:
         return self._values
 
     def add(self, xy: np.ndarray, z: float) -> np.ndarray:
-        """Insert one site (x, y) [m] with value z; returns the indices of the queries recomputed."""
+        """Insert one site.
+
+        Args:
+            xy: the site (x, y) [m].
+            z: its value [m].
+
+        Returns:
+            The indices of the queries recomputed.
+        """
         xy = np.asarray(xy, dtype=float).reshape(2)
         distance, nearest = cKDTree(self._xy).query(xy)
         if distance <= DUPLICATE_TOLERANCE_M:
@@ -220,7 +244,15 @@ class IncrementalNaturalNeighbour:
         return affected
 
     def values_with(self, xy: np.ndarray, z: float) -> np.ndarray:
-        """The surface (m,) that :meth:`add` of (xy, z) would give, leaving this surface unchanged."""
+        """The surface that :meth:`add` of (xy, z) would give, leaving this surface unchanged.
+
+        Args:
+            xy: the site (x, y) [m].
+            z: its value [m].
+
+        Returns:
+            The surface at the query points, (m,).
+        """
         saved = (
             self._xy,
             self._z_sum.copy(),
@@ -303,7 +335,16 @@ class _TriangulationGeometry:
         return query_index, triangle_index, None
 
     def interpolate(self, z: np.ndarray, query_xy: np.ndarray, duplicate_tolerance_m: float) -> np.ndarray:
-        """Exact Sibson values at queries strictly inside the hull, shape (len(query_xy),)."""
+        """Exact Sibson values at queries strictly inside the hull.
+
+        Args:
+            z: the values at the sites, (n_sites,).
+            query_xy: the queries (k, 2) [m].
+            duplicate_tolerance_m: a query this close to a site takes its value [m].
+
+        Returns:
+            The values, (k,).
+        """
         values = np.empty(len(query_xy))
         if self._site_tree is None:
             self._site_tree = cKDTree(self.points)

@@ -171,7 +171,13 @@ class Simulation:
     def set_object(
         self, vertices_m: np.ndarray, faces: np.ndarray, rgba: Sequence[float] = (0.72, 0.52, 0.32, 1.0)
     ) -> None:
-        """Replace the object by a static concave triangle mesh (vertices (n, 3) [m], faces (k, 3))."""
+        """Replace the object by a static concave triangle mesh.
+
+        Args:
+            vertices_m: the vertices (n, 3) [m].
+            faces: the triangles (k, 3), vertex indices.
+            rgba: its colour, red, green, blue and alpha in [0, 1].
+        """
         client = self._connected()
         if OBJECT_NAME in self._bodies:
             client.removeBody(self._bodies.pop(OBJECT_NAME))
@@ -205,9 +211,12 @@ class Simulation:
     def set_finger(
         self, hull_vertices_m: np.ndarray, hull_faces: np.ndarray, rgba: Sequence[float] = (0.25, 0.25, 0.3, 1.0)
     ) -> None:
-        """Create the fingertip as the convex hull of ``hull_vertices_m`` (n, 3) in its own frame [m].
+        """Create the fingertip as the convex hull of ``hull_vertices_m``.
 
-        ``hull_faces`` (k, 3) triangulates that hull for drawing.
+        Args:
+            hull_vertices_m: the vertices (n, 3) in the fingertip's own frame [m].
+            hull_faces: the triangles (k, 3) of that hull, for drawing.
+            rgba: its colour, red, green, blue and alpha in [0, 1].
         """
         client = self._connected()
         self._finger_mesh = (hull_vertices_m, hull_faces, rgba)
@@ -262,9 +271,16 @@ class Simulation:
         return smallest, None if where is None else np.array(where)
 
     def surface_heights(self, xy_m: np.ndarray, z_from_m: float) -> np.ndarray:
-        """Height [m] of the first surface (object or table) hit by vertical rays cast down from ``z_from_m``.
+        """Height of the first surface (object or table) hit by vertical rays cast down.
 
-        The fingertip is moved out of the way for the cast. ``xy_m`` has shape (n, 2); returns (n,).
+        The fingertip is moved out of the way for the cast.
+
+        Args:
+            xy_m: where the rays are cast, (n, 2) [m].
+            z_from_m: the height they start from [m].
+
+        Returns:
+            The heights, (n,) [m].
         """
         client = self._connected()
         self.place_finger(np.array([0.0, 0.0, 10.0]))
@@ -279,7 +295,12 @@ class Simulation:
         return heights
 
     def show_contacts(self, contacts_m: np.ndarray, on_object: np.ndarray) -> None:
-        """Draw a small sphere at every contact not yet drawn (visual only, no collision)."""
+        """Draw a small sphere at every contact not yet drawn (visual only, no collision).
+
+        Args:
+            contacts_m: all contacts so far, (n, 3) [m].
+            on_object: whether each touched the object (red) or the table (blue), (n,).
+        """
         client = self._connected()
         for k in range(len(self._markers), len(contacts_m)):
             colour = [0.9, 0.1, 0.1, 1.0] if on_object[k] else [0.1, 0.3, 0.9, 1.0]
@@ -302,7 +323,19 @@ class Simulation:
         yaw_deg: float,
         pitch_deg: float,
     ) -> np.ndarray:
-        """An RGB image (height_px, width_px, 3) uint8 of the scene from TinyRenderer (works headless)."""
+        """An image of the scene from TinyRenderer (works headless).
+
+        Args:
+            width_px: the image's width [px].
+            height_px: its height [px].
+            target_m: the point the camera looks at (x, y, z) [m].
+            distance_m: the camera's distance from it [m].
+            yaw_deg: the camera's yaw [deg].
+            pitch_deg: its pitch [deg].
+
+        Returns:
+            The RGB image, (height_px, width_px, 3) uint8.
+        """
         client = self._connected()
         view = client.computeViewMatrixFromYawPitchRoll(list(target_m), distance_m, yaw_deg, pitch_deg, 0.0, 2)
         projection = client.computeProjectionMatrixFOV(45.0, width_px / height_px, 0.01, 2.0)

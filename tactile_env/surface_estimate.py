@@ -58,10 +58,17 @@ def table_prior_xy_m(
 
 
 def reconstruct_m(workspace: Workspace, contacts_m: np.ndarray) -> np.ndarray:
-    """The reconstruction of ``contacts_m`` (n, 3) [m] with the table prior, from scratch, shape (N * N,) [m].
+    """The reconstruction of the contacts with the table prior, from scratch.
 
     What a :class:`SurfaceEstimate` given the same contacts holds (to about 1e-12 m: the incremental
     update sums in another order), computed in one go.
+
+    Args:
+        workspace: the workspace (its query grid and table prior).
+        contacts_m: the contacts (n, 3) [m].
+
+    Returns:
+        The surface on the query grid, (N * N,) [m].
     """
     prior_xy_m = table_prior_xy_m(workspace)
     sites = np.vstack([prior_xy_m, contacts_m[:, :2]])

@@ -74,7 +74,15 @@ class Workspace:
 
 
 def scan_grid_xy_m(workspace: Workspace, spacing_m: float) -> np.ndarray:
-    """Nodes of the benchmark scan's grid over the workspace, edges included, shape (n, 2) [m], x-major."""
+    """Nodes of the benchmark scan's grid over the workspace, edges included.
+
+    Args:
+        workspace: the workspace.
+        spacing_m: the grid's spacing [m].
+
+    Returns:
+        The nodes, (n, 2) [m], x-major.
+    """
     xs = np.arange(0.0, workspace.size_x_m + 1e-9, spacing_m)
     ys = np.arange(0.0, workspace.size_y_m + 1e-9, spacing_m)
     grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
