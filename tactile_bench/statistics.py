@@ -13,16 +13,18 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from scipy import stats
 
-if TYPE_CHECKING:
-    from _typeshed import SupportsRichComparison
 
-# a pairing key: a run index, or an (object, run) pair; sorted, so comparable
-Key = TypeVar("Key", bound="SupportsRichComparison")
+class _Sortable(Protocol):
+    def __lt__(self, other: Any, /) -> bool: ...
+
+
+#: A pairing key: a run index, or an (object, run) pair; the keys are sorted.
+Key = TypeVar("Key", bound=_Sortable)
 
 CONFIDENCE_LEVEL = 0.95
 BOOTSTRAP_SEED = 0
