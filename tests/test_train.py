@@ -714,3 +714,17 @@ def test_rl_zoo3_trains_with_the_shipped_hyperparameters(tmp_path):
     saved = list(tmp_path.glob("ppo/TactileExplore-v0_*/TactileExplore-v0.zip"))
     assert len(saved) == 1
     assert PPO.load(saved[0]).num_timesteps >= 256
+
+
+@pytest.mark.parametrize("keys", [("rmse_mm", "start_rmse_mm"), ("rmse", "start_rmse")])
+def test_training_episodes_read_monitor_files_with_and_without_unit_keys(tmp_path, keys):
+    # Runs started before the info keys had units logged them without; both read the same.
+    (tmp_path / "monitor").mkdir()
+    (tmp_path / "monitor" / "env_0.monitor.csv").write_text(
+        '#{"t_start": 0, "env_id": "TactileExplore-v0"}\n'
+        f"r,l,t,{keys[0]},{keys[1]}\n"
+        "3.5,10,0.1,2.5,6.0\n"
+        "4.0,10,0.2,2.0,6.0\n"
+    )
+    episodes = training_episodes(tmp_path)
+    np.testing.assert_allclose(episodes, [[10, 3.5, 2.5, 6.0], [20, 4.0, 2.0, 6.0]])

@@ -16,7 +16,7 @@ import tactile_env
 from train.config import ENV_ID
 
 #: Episode-end entries of ``info`` that Monitor writes into monitor.csv beside return and length.
-MONITOR_KEYWORDS = ("rmse", "start_rmse")
+MONITOR_KEYWORDS = ("rmse_mm", "start_rmse_mm")
 
 
 class ObjectSampler(gym.Wrapper):

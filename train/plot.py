@@ -38,8 +38,11 @@ def training_episodes(run_dir: Path) -> np.ndarray:
     for path in paths:
         with path.open() as stream:
             stream.readline()  # Monitor's JSON header
+            reader = csv.DictReader(stream)
+            # Runs started before the info keys had units logged "rmse" and "start_rmse".
+            suffix = "_mm" if "rmse_mm" in (reader.fieldnames or ()) else ""
             rows = [
-                (int(r["l"]), float(r["r"]), float(r["rmse"]), float(r["start_rmse"])) for r in csv.DictReader(stream)
+                (int(r["l"]), float(r["r"]), float(r["rmse" + suffix]), float(r["start_rmse" + suffix])) for r in reader
             ]
         if rows:
             table = np.array(rows, dtype=float)
