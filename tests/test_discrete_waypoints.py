@@ -1,10 +1,7 @@
 """tactile_env.cells and tactile_env.discrete_waypoints: the cell grid and its channels on known answers,
 TactileExploreDiscrete-v0 as Gymnasium's own env tests check envs, masks, MaskablePPO and rl-zoo3."""
 
-import os
 import pickle
-import subprocess
-import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -20,6 +17,7 @@ import tactile_env
 from tactile_env.cells import CHANNEL_HIGH, CHANNEL_LOW, DISTANCE_CAP, CellGrid, cell_channels, cell_channels_space
 from tactile_env.discrete_waypoints import DiscreteWaypoints, TactileExploreDiscreteEnv
 from tactile_env.workspace import Workspace
+from tests.zoo_runs import run_rl_zoo3
 
 REPO = Path(__file__).resolve().parent.parent
 ENV_ID = "TactileExploreDiscrete-v0"
@@ -323,21 +321,5 @@ def test_maskable_ppo_learns_with_the_multi_input_policy_and_picks_no_masked_cel
 @pytest.mark.slow
 def test_rl_zoo3_trains_maskable_ppo_with_the_shipped_hyperparameters(tmp_path: Path) -> None:
     sb3_contrib = pytest.importorskip("sb3_contrib", reason="sb3-contrib (the train extra) is not installed")
-    # rl-zoo3 2.9.2 has no ppo_mask among its algorithms: add it before its command line is read,
-    # as train/hyperparams/ppo_mask.yml says.
-    launcher = (
-        "import rl_zoo3.utils, sb3_contrib; rl_zoo3.utils.ALGOS['ppo_mask'] = sb3_contrib.MaskablePPO; "
-        "from rl_zoo3.train import train; train()"
-    )
-    command = [
-        sys.executable, "-c", launcher, "--algo", "ppo_mask", "--env", ENV_ID,
-        "--gym-packages", "tactile_env", "-conf", str(REPO / "train" / "hyperparams" / "ppo_mask.yml"),
-        "-n", "64", "--env-kwargs", "object:'arch'", "max_contacts:10", "--hyperparams", "n_steps:32",
-        "batch_size:32", "n_envs:1", "--eval-freq", "-1", "-f", str(tmp_path), "--seed", "0", "--num-threads", "1",
-    ]  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
-    result = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
-    saved = list(tmp_path.glob(f"ppo_mask/{ENV_ID}_*/{ENV_ID}.zip"))
-    assert len(saved) == 1
-    assert sb3_contrib.MaskablePPO.load(saved[0]).num_timesteps >= 64
+    saved = run_rl_zoo3("ppo_mask", ENV_ID, timesteps=64, n_steps=32, out=tmp_path)  # through train.zoo
+    assert sb3_contrib.MaskablePPO.load(saved).num_timesteps >= 64

@@ -28,6 +28,7 @@ import tactile_env
 from agents.learned import SHIPPED_POLICY, LearnedAgent, UntrustedFileWarning
 from agents.policy_file import load_policy
 from agents.tactile_extractor import TactileExtractor
+from tests.zoo_runs import run_rl_zoo3
 from train import export
 from train.callbacks import final_rmse_mm
 from train.checkpoints import checkpoints
@@ -702,18 +703,8 @@ def test_a_fresh_run_refuses_an_existing_run_directory(run_dir, capsys):
 
 @pytest.mark.slow
 def test_rl_zoo3_trains_with_the_shipped_hyperparameters(tmp_path):
-    command = [
-        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "TactileExplore-v0",
-        "--gym-packages", "tactile_env", "-conf", str(REPO / "train" / "hyperparams" / "ppo.yml"),
-        "-n", "256", "--env-kwargs", "object:'arch'", "max_contacts:10", "--hyperparams", "n_steps:64",
-        "batch_size:32", "n_envs:1", "--eval-freq", "-1", "-f", str(tmp_path), "--seed", "0", "--num-threads", "1",
-    ]  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
-    result = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
-    saved = list(tmp_path.glob("ppo/TactileExplore-v0_*/TactileExplore-v0.zip"))
-    assert len(saved) == 1
-    assert PPO.load(saved[0]).num_timesteps >= 256
+    saved = run_rl_zoo3("ppo", "TactileExplore-v0", timesteps=256, n_steps=64, out=tmp_path)
+    assert PPO.load(saved).num_timesteps >= 256
 
 
 @pytest.mark.parametrize("keys", [("rmse_mm", "start_rmse_mm"), ("rmse", "start_rmse")])

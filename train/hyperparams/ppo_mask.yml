@@ -1,10 +1,9 @@
 # MaskablePPO (sb3-contrib) on TactileExploreDiscrete-v0, in rl-zoo3's format: one action per cell of
 # a 40 x 40 grid, the cells chosen or holding a contact masked (tactile_env/discrete_waypoints.py).
-# rl-zoo3 2.9.2 lists no `ppo_mask` among its --algo choices, so MaskablePPO is added to its
-# algorithm table before its command line is read:
-#   python -c "import rl_zoo3.utils, sb3_contrib; rl_zoo3.utils.ALGOS['ppo_mask'] = sb3_contrib.MaskablePPO; \
-#     from rl_zoo3.train import train; train()" \
-#     --algo ppo_mask --env TactileExploreDiscrete-v0 --gym-packages tactile_env -conf train/hyperparams/ppo_mask.yml
+# rl-zoo3 2.9.2 lists no `ppo_mask` among its --algo choices; train/zoo.py adds MaskablePPO to its
+# algorithm table and runs rl-zoo3's train:
+#   python -m train.zoo --algo ppo_mask --env TactileExploreDiscrete-v0 --gym-packages tactile_env \
+#     -conf train/hyperparams/ppo_mask.yml
 # (`--algo ppo` with this file trains plain PPO, which ignores the masks.)
 # The Dict observation (uint8 maps, the flat float32 cell channels, contacts, budget) suits
 # MultiInputPolicy as is: the maps go through SB3's CNN, the rest is flattened.
