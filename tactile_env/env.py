@@ -400,6 +400,17 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
         """The current RMSE against the benchmark surface [mm]."""
         return self._estimate.rmse_mm
 
+    @property
+    def surface_estimate(self) -> SurfaceEstimate:
+        """The episode's surface estimate, scored against the benchmark surface: for its what-if
+        queries (``rmse_if_added_mm``, ``values_if_added_m``), which leave it unchanged.
+
+        The live object, not a copy (a copy per query would cost more than the query): read it,
+        never ``add`` to it or ``reset`` it. Privileged, as ``truth`` is: for training labels
+        (:mod:`tactile_env.privileged_labels`) and the oracle, never for an agent's observation.
+        """
+        return self._estimate
+
     # -- internals ---------------------------------------------------------------------------
 
     def _object_source(self, spec: str) -> ObjectSource:
