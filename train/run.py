@@ -44,6 +44,7 @@ from train.checkpoints import (
     save_model,
 )
 from train.config import TrainConfig, algo_kwargs
+from train.distill.config import DistillConfig
 from train.envs import make_vec_env
 
 #: The weights-only policy written beside model.zip.
@@ -96,12 +97,12 @@ def provenance() -> dict[str, str]:
     }
 
 
-def write_config(out_dir: Path, config: TrainConfig, resumed_from: Path | None = None) -> None:
+def write_config(out_dir: Path, config: TrainConfig | DistillConfig, resumed_from: Path | None = None) -> None:
     """Write ``config.yml``; a resume keeps the first provenance and appends its own to ``resumes``.
 
     Args:
         out_dir: The run directory.
-        config: The run's config.
+        config: The run's config (an SB3 run's or a distillation run's).
         resumed_from: The checkpoint a resumed run continues; None for a fresh run.
     """
     path = out_dir / "config.yml"
