@@ -8,7 +8,12 @@ box on the table. A decision is one ``predict`` call on an observation built wit
 figure; CPU time of the process is printed beside it, as it says how much of the wall-clock
 time went to other processes on a shared machine.
 
-    python -m benchmarks.bench_agents [--repeats 30] [--blas-threads 1] [--agents gpr gpc]
+``learned`` is the shipped explorer; ``learned:PATH`` any other (a distilled explorer's
+``policy.pt``, an SB3 policy file or zip). A distilled explorer's decision is its input channels,
+one forward pass of its net on one torch thread and an argmax (issue 9 asks for at most 10 ms at
+150 contacts); repeated decisions on one observation choose other cells each time, as in an episode.
+
+    python -m benchmarks.bench_agents [--repeats 30] [--blas-threads 1] [--agents gpr gpc learned:runs/NAME/policy.pt]
 """
 
 from __future__ import annotations
@@ -87,7 +92,7 @@ def main() -> None:
     parser.add_argument(
         "--agents",
         nargs="+",
-        default=["random", "grid", "gpr", "gpc", "gpc:authors_code"],
+        default=["random", "grid", "gpr", "gpc", "gpc:authors_code", "learned"],
         help="agent specs: NAME, or NAME:ARG with ARG a preset (a model path for learned)",
     )
     args = parser.parse_args()
