@@ -11,7 +11,8 @@ from __future__ import annotations
 import abc
 import inspect
 from collections.abc import Mapping
-from typing import Any, ClassVar, Protocol
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal, Protocol
 
 import numpy as np
 
@@ -50,6 +51,23 @@ def resolve_workspace(env_or_workspace: Workspace | EnvLike) -> Workspace:
     )
 
 
+@dataclass(frozen=True)
+class ScoreMapInfo:
+    """How a figure names an agent's score map (``last_maps_[score_map]``), in plain words.
+
+    Attributes:
+        label: what the map is, short (``"GP variance"``); a frame titles the map ``"<label>: next = <next_at>"``.
+        next_at: where on the map the next waypoint is: ``"max"`` or ``"min"``.
+        unit: the unit the map is shown in (``"mm²"``); ``""`` for a dimensionless map.
+        to_unit: the factor from the map's values to ``unit`` (1e6 for a map in m² shown in mm²).
+    """
+
+    label: str
+    next_at: Literal["max", "min"]
+    unit: str = ""
+    to_unit: float = 1.0
+
+
 class Agent(abc.ABC):
     """An exploration policy: contacts so far -> next waypoint.
 
@@ -76,6 +94,8 @@ class Agent(abc.ABC):
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
     #: The entry of ``last_maps_`` that the decision optimises, or ``None``.
     score_map: ClassVar[str | None] = None
+    #: That map in plain words, and whether the next waypoint is its max or min; ``None``: not described.
+    score_map_info: ClassVar[ScoreMapInfo | None] = None
 
     def __init__(self, workspace: Workspace | EnvLike, *, seed: int | None = None) -> None:
         self.workspace = resolve_workspace(workspace)

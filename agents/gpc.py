@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from agents.base import EnvLike
+from agents.base import EnvLike, ScoreMapInfo
 from agents.gp import (
     DEFAULT_MODEL_SELECTION,
     GPFit,
@@ -308,6 +308,7 @@ class GPCAgent(GPAgentBase):
         },
     }
     score_map: ClassVar[str | None] = "score"
+    score_map_info: ClassVar[ScoreMapInfo | None] = ScoreMapInfo("GPC score (1−α)·P_c + α·P_r", "min")
     classifier_: GPFit | None  # set by each decision, None while one class
 
     def __init__(

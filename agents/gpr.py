@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from agents.base import Agent, EnvLike
+from agents.base import Agent, EnvLike, ScoreMapInfo
 from agents.gp import (
     DEFAULT_MODEL_SELECTION,
     GPFit,
@@ -172,6 +172,7 @@ class GPRAgent(GPAgentBase):
         "no_border_prior": {"border_prior": False},
     }
     score_map: ClassVar[str | None] = "variance"
+    score_map_info: ClassVar[ScoreMapInfo | None] = ScoreMapInfo("GP variance", "max", "mm²", 1e6)
 
     def _model_xy_m(self, contacts_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         x_m, z_m, n_prior = self._training_data(contacts_m)

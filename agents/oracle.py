@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from agents.base import Agent
+from agents.base import Agent, ScoreMapInfo
 from tactile_env.surface_estimate import SurfaceEstimate
 from tactile_env.validation import check_integer
 from tactile_env.workspace import scan_grid_xy_m
@@ -39,6 +39,7 @@ class OracleAgent(Agent):
     """
 
     score_map = "gain_mm"
+    score_map_info = ScoreMapInfo("RMSE gain of each candidate", "max", "mm")
 
     def __init__(self, env: Any, *, seed: int | None = None, n_candidates: int = 24) -> None:
         if not hasattr(getattr(env, "unwrapped", None), "truth"):

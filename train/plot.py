@@ -2,8 +2,9 @@
 
 Writes a CSV of the training episodes (from ``monitor/*.monitor.csv``: env steps so far,
 return, final and start RMSE [mm]) and a PNG with two panels: the final RMSE of the training
-episodes (moving mean) and the mean final RMSE on the held-out objects (``evaluations.csv``),
-both against env steps.
+episodes (moving mean) and the mean final RMSE on the evaluation objects (``evaluations.csv``),
+both against env steps. The evaluation panel says "held-out objects" only when none of the
+evaluation objects of the run's ``config.yml`` is a training object (:func:`evaluation_title`).
 """
 
 from __future__ import annotations
@@ -14,8 +15,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import yaml
+from matplotlib.figure import Figure
 
 from tactile_bench.figure_style import new_figure, save_figure
+from tactile_env.objects import FAMILY_SPECS, expand_object_specs
 
 EPISODE_COLUMNS = ("timesteps", "return_mm", "final_rmse_mm", "start_rmse_mm")
 
@@ -53,8 +57,8 @@ def training_episodes(run_dir: Path) -> np.ndarray:
     return episodes[np.argsort(episodes[:, 0], kind="stable")]
 
 
-def held_out_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The held-out evaluations of a run.
+def evaluation_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The evaluations of a run (deterministic episodes on its evaluation objects).
 
     Args:
         run_dir: The run directory (its ``evaluations.csv`` is read).
@@ -65,6 +69,51 @@ def held_out_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     with (Path(run_dir) / "evaluations.csv").open() as stream:
         rows = list(csv.DictReader(stream))
     return np.array([int(r["timesteps"]) for r in rows]), np.array([float(r["mean_final_rmse_mm"]) for r in rows])
+
+
+def is_training_object(spec: str, training_specs: Sequence[str]) -> bool:
+    """Whether an evaluation object is one the run trained on.
+
+    It is if it is one of the training specs, or a fixed shape ``FAMILY:K`` of a family
+    (``random``, ``random-test``) that the run drew its training shapes from.
+
+    Args:
+        spec: an evaluation object spec.
+        training_specs: the run's training object specs, expanded (:func:`expand_object_specs`).
+
+    Returns:
+        True if the run may have trained on ``spec``.
+    """
+    if spec in training_specs:
+        return True
+    family, _, index = spec.partition(":")
+    return family in FAMILY_SPECS and family in training_specs and index.isdigit()
+
+
+def evaluation_title(run_dir: Path) -> str:
+    """The title of the evaluation panel, from the run's ``config.yml`` (``objects``, ``eval_objects``).
+
+    Args:
+        run_dir: The run directory.
+
+    Returns:
+        ``"held-out objects"`` when no evaluation object is a training object, ``"training
+        objects"`` when all are, ``"evaluation objects, k of n trained on"`` in between, and
+        ``"evaluation objects"`` when ``config.yml`` is missing or does not say.
+    """
+    path = Path(run_dir) / "config.yml"
+    try:
+        config = yaml.safe_load(path.read_text(encoding="utf-8"))
+        training = expand_object_specs(config["objects"])
+        evaluated = expand_object_specs(list(config["eval_objects"]))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        return "evaluation objects"  # a run's file is read as untrusted: a damaged one only loses the word
+    trained_on = sum(is_training_object(spec, training) for spec in evaluated)
+    if trained_on == 0:
+        return "held-out objects"
+    if trained_on == len(evaluated):
+        return "training objects"
+    return f"evaluation objects, {trained_on} of {len(evaluated)} trained on"
 
 
 def write_episodes_csv(episodes: np.ndarray, path: Path) -> None:
@@ -81,30 +130,43 @@ def write_episodes_csv(episodes: np.ndarray, path: Path) -> None:
             writer.writerow([int(timesteps), *(f"{value:.4f}" for value in values)])
 
 
+def training_curve_figure(run_dir: Path, window: int = 20) -> Figure:
+    """The two panels of the module docstring.
+
+    Args:
+        run_dir: The run directory.
+        window: Episodes of the moving mean of the training panel.
+
+    Returns:
+        The figure (:func:`plot` saves it).
+    """
+    episodes = training_episodes(run_dir)
+    steps, evaluated = evaluation_curve(run_dir)
+    figure = new_figure(figsize=(10, 3.8), layout="constrained")
+    left, right = figure.subplots(1, 2)
+    if len(episodes):
+        left.plot(episodes[:, 0], episodes[:, 2], ".", ms=3, alpha=0.4, color="tab:blue", label="one episode")
+        if len(episodes) >= window:
+            moving = np.convolve(episodes[:, 2], np.ones(window) / window, mode="valid")
+            left.plot(episodes[window - 1 :, 0], moving, color="tab:blue", label=f"moving mean of {window}")
+        left.legend()
+    left.set(xlabel="env steps", ylabel="final RMSE [mm]", title="training episodes")
+    right.plot(steps, evaluated, "o-", color="tab:orange")
+    right.set(xlabel="env steps", ylabel="mean final RMSE [mm]", title=f"{evaluation_title(run_dir)} (deterministic)")
+    for axis in (left, right):
+        axis.grid(alpha=0.3)
+    return figure
+
+
 def plot(run_dir: Path, png_path: Path, window: int = 20) -> None:
-    """Draw the two panels of the module docstring into a PNG.
+    """Draw :func:`training_curve_figure` into a PNG.
 
     Args:
         run_dir: The run directory.
         png_path: The PNG to write.
         window: Episodes of the moving mean of the training panel.
     """
-    episodes = training_episodes(run_dir)
-    steps, held_out = held_out_curve(run_dir)
-    figure = new_figure(figsize=(10, 3.8), layout="constrained")
-    left, right = figure.subplots(1, 2)
-    if len(episodes):
-        left.plot(episodes[:, 0], episodes[:, 2], ".", ms=3, alpha=0.4, color="tab:blue")
-        if len(episodes) >= window:
-            moving = np.convolve(episodes[:, 2], np.ones(window) / window, mode="valid")
-            left.plot(episodes[window - 1 :, 0], moving, color="tab:blue", label=f"moving mean of {window}")
-            left.legend()
-    left.set(xlabel="env steps", ylabel="final RMSE [mm]", title="training episodes")
-    right.plot(steps, held_out, "o-", color="tab:orange")
-    right.set(xlabel="env steps", ylabel="mean final RMSE [mm]", title="held-out objects (deterministic)")
-    for axis in (left, right):
-        axis.grid(alpha=0.3)
-    save_figure(figure, png_path)
+    save_figure(training_curve_figure(run_dir, window), png_path)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
