@@ -1,8 +1,16 @@
-"""The ``tactile-explore`` command: benchmark agents, run and show one episode, or a short demo."""
+"""The ``tactile-explore`` command: benchmark agents, run and show one episode, or a short demo.
+
+The whole plan is checked before the first run (:func:`check_plan`): every object loads, every
+agent spec resolves (a learned agent's model loads and takes observations of ``--contacts``
+contacts), the env accepts ``--env-kwargs`` and ``--video`` names a file it can write. A mistake
+is a :class:`UsageError`, which :func:`main` reports as argparse reports its own: the usage and
+the message on stderr, exit status 2.
+"""
 
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -12,20 +20,31 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from agents import AgentSpec, parse_agent_specs
+from agents import AGENT_NAMES, AgentSpec, agent_class, parse_agent_specs
+from agents.registry import PATH_AGENT
 from tactile_bench.env_kwargs import parse_env_kwargs
-from tactile_bench.plots import plot_contact_locations, plot_rmse_curves
-from tactile_bench.runner import Outcome, RunSpec, merge_results, plan, run_benchmark, run_file_problem, scan_kwargs
+from tactile_bench.plots import draw_benchmark_figures
+from tactile_bench.runner import Outcome, RunSpec, merge_results, plan, run_benchmark, run_file_problem
 from tactile_bench.summary import load_curves, markdown_table, write_summary
-from tactile_bench.video import run_and_show
-from tactile_env.env import TactileExploreEnv
-from tactile_env.ground_truth import cache_info, clear_cache, scan_object_spec
-from tactile_env.objects import expand_object_specs, make_object
+from tactile_bench.video import VIDEO_SUFFIXES, check_video_path, run_and_show
+from tactile_env.env import MAX_CONTACTS_LIMIT, TactileExploreEnv
+from tactile_env.ground_truth import cache_info, clear_cache
+from tactile_env.object_source import ObjectSource
+from tactile_env.objects import expand_object_specs
+from tactile_env.observation import build_observation
 from tactile_env.validation import integer_argument
 from tactile_env.workspace import Workspace
 
 DEFAULT_AGENTS = "random,gpr,gpc"
 PAPER_OBJECTS = "all"
+
+
+class UsageError(ValueError):
+    """A mistake in the command line, found before any run; the message names the option.
+
+    :func:`main` reports it as argparse reports its own mistakes: the subcommand's usage and the
+    message on stderr, exit status 2.
+    """
 
 
 def parse_objects(spec: str) -> list[str]:
@@ -38,13 +57,13 @@ def parse_objects(spec: str) -> list[str]:
         The object specs, in order.
 
     Raises:
-        SystemExit: the list is malformed or names a whole family (``random``), whose shape
+        UsageError: the list is malformed or names a whole family (``random``), whose shape
             would change every episode: every agent of a benchmark must meet the same objects.
     """
     try:
         return expand_object_specs(spec, allow_families=False)
     except ValueError as error:
-        raise SystemExit(f"--objects: {error}") from error
+        raise UsageError(f"--objects: {error}") from None
 
 
 def parse_agents(spec: str) -> list[str]:
@@ -57,12 +76,46 @@ def parse_agents(spec: str) -> list[str]:
         Each spec in its canonical spelling (``str`` of its :class:`agents.AgentSpec`).
 
     Raises:
-        SystemExit: an empty list or entry, an unknown agent or preset.
+        UsageError: an empty list or entry, an unknown agent or preset.
     """
     try:
         return [str(agent) for agent in parse_agent_specs(spec)]
     except ValueError as error:
-        raise SystemExit(str(error)) from error
+        raise UsageError(f"--agents: {error}") from None
+
+
+def check_plan(
+    objects: Sequence[str],
+    agents: Sequence[str],
+    contacts: int,
+    env_kwargs: Mapping[str, Any],
+    *,
+    objects_option: str = "--objects",
+    agents_option: str = "--agents",
+) -> None:
+    """Check everything the runs will need, so that a mistake stops the command before the first run.
+
+    In this order: every object loads as the runs' envs load it; the env takes ``env_kwargs``
+    with ``contacts`` (built once, on the first object) and every object loads with them; every
+    agent spec resolves, and a learned agent's model loads and decides on the first observation
+    of a ``contacts``-contact episode (so a model trained with another ``max_contacts`` is refused).
+
+    Args:
+        objects: the object specs (at least one).
+        agents: the agent specs.
+        contacts: the contact budget of every episode.
+        env_kwargs: the env arguments of every run.
+        objects_option: the option that gave the objects, for the messages.
+        agents_option: the option that gave the agents, for the messages.
+
+    Raises:
+        UsageError: the first mistake found; the message names the option (``objects_option``,
+            ``--env-kwargs``, ``agents_option``).
+    """
+    workspace = _env_workspace(env_kwargs)
+    _check_objects_load(objects, workspace, objects_option)
+    _check_env_kwargs(env_kwargs, objects, contacts, workspace)
+    _check_agents_load(agents, contacts, workspace, agents_option)
 
 
 def _env_workspace(env_kwargs: Mapping[str, Any]) -> Workspace:
@@ -78,21 +131,113 @@ def _env_workspace(env_kwargs: Mapping[str, Any]) -> Workspace:
     return workspace if isinstance(workspace, Workspace) else Workspace()
 
 
-def _check_objects_load(objects: Sequence[str], workspace: Workspace) -> None:
+def _check_objects_load(objects: Sequence[str], workspace: Workspace, option: str = "--objects") -> None:
     """Fail before any run starts if an object spec is wrong (unknown name, missing or broken file).
+
+    Each object is loaded as an env with the default arguments loads it (an
+    :class:`~tactile_env.object_source.ObjectSource`: a fixed object is built, a family's name checked).
 
     Args:
         objects: the object specs.
         workspace: the workspace the runs' envs build the objects for.
+        option: the option that gave the objects, for the message.
 
     Raises:
-        SystemExit: an object cannot be built; the message names it.
+        UsageError: an object cannot be built; the message names it.
     """
     for obj in objects:
         try:
-            make_object(obj, workspace)
-        except (ValueError, FileNotFoundError) as error:
-            raise SystemExit(f"--objects: {error}") from error
+            ObjectSource(obj, workspace)
+        except (TypeError, ValueError, FileNotFoundError) as error:
+            raise UsageError(f"{option}: {error}") from None
+
+
+def _check_env_kwargs(
+    env_kwargs: Mapping[str, Any], objects: Sequence[str], contacts: int, workspace: Workspace
+) -> None:
+    """Try the env arguments on a real env before any run starts, and every object with them.
+
+    The env is built on the first object; the env arguments that decide how an object loads
+    (``fit_mesh``, ``mesh_scale``, ...: the keyword arguments of
+    :class:`~tactile_env.object_source.ObjectSource`, which the env passes on) are then tried on
+    each other object, without building an env.
+
+    Args:
+        env_kwargs: the env arguments.
+        objects: the object specs, each of which loads with the env's default arguments.
+        contacts: the contact budget.
+        workspace: the env's workspace.
+
+    Raises:
+        UsageError: the env or an object refuses the arguments.
+    """
+    try:
+        TactileExploreEnv(object=objects[0], max_contacts=contacts, **env_kwargs).close()
+    except (TypeError, ValueError, FileNotFoundError, RuntimeError) as error:
+        raise UsageError(f"--env-kwargs: {error}") from None
+    loading = inspect.signature(ObjectSource).parameters
+    object_kwargs = {key: value for key, value in env_kwargs.items() if key in loading and key != "workspace"}
+    if not object_kwargs:
+        return
+    for obj in objects[1:]:
+        try:
+            ObjectSource(obj, workspace, **object_kwargs)
+        except (TypeError, ValueError, FileNotFoundError) as error:
+            raise UsageError(f"--env-kwargs: object {obj}: {error}") from None
+
+
+def _check_agents_load(agents: Sequence[str], contacts: int, workspace: Workspace, option: str = "--agents") -> None:
+    """Resolve every agent spec; a learned agent also loads its model and decides once.
+
+    A learned agent loads its model at its first decision: it is built here, reset, and asked
+    for the first action of an episode of ``contacts`` contacts (the observation of
+    :func:`tactile_env.observation.build_observation` with no contact, the one ``reset`` gives
+    before the first tap), which refuses a model trained with another ``max_contacts``.
+
+    Args:
+        agents: the agent specs.
+        contacts: the contact budget of every episode.
+        workspace: the runs' workspace.
+        option: the option that gave the agents, for the messages.
+
+    Raises:
+        UsageError: an unknown agent or preset, or a model that is missing, does not load or
+            was trained for another budget.
+    """
+    first_observation = build_observation(np.zeros((0, 3)), workspace, contacts)
+    for text in agents:
+        try:
+            spec = AgentSpec.parse(text)
+        except (TypeError, ValueError) as error:
+            raise UsageError(f"{option}: {error}") from None
+        if spec.name != PATH_AGENT:
+            continue
+        # A model file is read as untrusted: whatever makes it fail to load (a missing or damaged
+        # file, a missing train extra, another budget) is a mistake in the command line.
+        try:
+            agent = spec.make(workspace, seed=0)
+            agent.reset()
+            agent.predict(first_observation)
+        except Exception as error:
+            raise UsageError(f"{option}: {text} (with --contacts {contacts}): {error}") from None
+
+
+def _check_video_path(path: str | None) -> None:
+    """Fail before the episode if ``run --video`` names a file that cannot be written.
+
+    Args:
+        path: the ``--video`` file; None for no video.
+
+    Raises:
+        UsageError: :func:`tactile_bench.video.check_video_path` refuses it (another suffix than
+            .gif or .mp4, a folder, an .mp4 without the video extra).
+    """
+    if path is None:
+        return
+    try:
+        check_video_path(path)
+    except ValueError as error:
+        raise UsageError(f"--video: {error}") from None
 
 
 def benchmark(
@@ -110,7 +255,7 @@ def benchmark(
     env_kwargs: Mapping[str, Any] | None = None,
     reference: str | None = "gpc",
 ) -> int:
-    """Run every (object, agent, run) not yet done in ``out``, then write the results, summary and plots.
+    """Check the plan, run every (object, agent, run) not yet done in ``out``, write results, summary and plots.
 
     Args:
         objects: the fixed object specs (as :func:`parse_objects` returns them).
@@ -118,7 +263,7 @@ def benchmark(
         out: the output folder; the runs already in ``out/runs`` are kept and skipped.
         runs: runs per object and agent.
         contacts: the contact budget of every episode.
-        jobs: parallel workers of the joblib backend.
+        jobs: runs at once: joblib worker processes, or Ray tasks in flight.
         seed: the base seed; run k of an object has the same seed for every agent.
         backend: ``joblib`` or ``ray``.
         address: the Ray cluster for ``backend="ray"`` (None: start a local Ray).
@@ -130,14 +275,11 @@ def benchmark(
         The exit status: 0 if every run finished, 1 if one failed or none finished, 130 if interrupted.
 
     Raises:
-        SystemExit: an object cannot be built (status 1), the env arguments fail on a real env or
-            ``reference`` is not one of ``agents`` (status 2, a usage error).
+        UsageError: before any run, ``reference`` is not one of ``agents`` or :func:`check_plan` fails.
     """
     env_kwargs = dict(env_kwargs or {})
-    workspace = _env_workspace(env_kwargs)
-    _check_objects_load(objects, workspace)
-    _check_env_kwargs(env_kwargs, objects[0], contacts)
     reference = _checked_reference(reference, agents)
+    check_plan(objects, agents, contacts, env_kwargs)
     specs = plan(objects, agents, runs, contacts, seed, env_kwargs)
     done_before = sum(run_file_problem(out / "runs" / s.file_name, s) is None for s in specs)
     print(f"{len(specs)} runs ({len(objects)} objects x {len(agents)} agents x {runs} runs, "
@@ -176,26 +318,10 @@ def benchmark(
     summary = write_summary(curves, out, target_rmse_mm, reference if reference in curves.agents else None, env_kwargs)
     print()
     print(markdown_table(summary))
-    plot_rmse_curves(curves, out / "rmse_curves.png")
-    height_maps_m = _height_maps(curves.objects, env_kwargs, workspace)
-    extent_m = (workspace.size_x_m, workspace.size_y_m)
-    plot_contact_locations(curves, height_maps_m, extent_m, out / "contact_locations.png")
+    draw_benchmark_figures(curves, out, env_kwargs, base_seed=seed)
     print(f"results: {out}/results.csv; summary: {out}/summary.md, {out}/summary.json")
     print(f"plots: {out}/rmse_curves.png (paper Fig. 7), {out}/contact_locations.png (paper Fig. 8)")
     return 1 if failures else 0
-
-
-def _usage_error(message: str) -> SystemExit:
-    """A mistake in the command line: the message on stderr and exit status 2, as argparse does.
-
-    Args:
-        message: what was wrong, naming the option.
-
-    Returns:
-        The exception for the caller to raise.
-    """
-    print(f"tactile-explore: error: {message}", file=sys.stderr)
-    return SystemExit(2)
 
 
 def _parsed_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
@@ -208,29 +334,12 @@ def _parsed_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
         The env arguments.
 
     Raises:
-        SystemExit: an item is not ``KEY=VALUE`` with a literal value, or names a reserved argument.
+        UsageError: an item is not ``KEY=VALUE`` with a literal value, or names a reserved argument.
     """
     try:
         return parse_env_kwargs(items)
     except ValueError as error:
-        raise _usage_error(f"--env-kwargs: {error}") from None
-
-
-def _check_env_kwargs(env_kwargs: Mapping[str, Any], first_object: str, contacts: int) -> None:
-    """Try the env arguments on a real env before any run starts.
-
-    Args:
-        env_kwargs: the env arguments.
-        first_object: the benchmark's first object spec, which the env is built with.
-        contacts: the contact budget.
-
-    Raises:
-        SystemExit: the env refuses the arguments (a usage error).
-    """
-    try:
-        TactileExploreEnv(object=first_object, max_contacts=contacts, **env_kwargs).close()
-    except (TypeError, ValueError) as error:
-        raise _usage_error(f"--env-kwargs: {error}") from None
+        raise UsageError(str(error)) from None
 
 
 def _checked_reference(reference: str | None, agents: Sequence[str]) -> str | None:
@@ -244,33 +353,15 @@ def _checked_reference(reference: str | None, agents: Sequence[str]) -> str | No
         The reference agent spec, or None for no tests (also when the default ``gpc`` is not benchmarked).
 
     Raises:
-        SystemExit: ``reference`` is not one of ``agents`` (a usage error).
+        UsageError: ``reference`` is not one of ``agents``.
     """
     if reference is None or reference == "none":
         return None
     if reference not in agents:
         if reference == "gpc":  # the default, with a benchmark that leaves gpc out: no tests
             return None
-        raise _usage_error(f"--reference {reference!r} is not one of --agents ({', '.join(agents)})")
+        raise UsageError(f"--reference {reference!r} is not one of --agents ({', '.join(agents)})")
     return reference
-
-
-def _height_maps(objects: Sequence[str], env_kwargs: Mapping[str, Any], workspace: Workspace) -> dict[str, np.ndarray]:
-    """Each object's benchmark surface, (N, N) [m], for the background of Fig. 8.
-
-    Scanned as an env with the runs' arguments scans it after ``reset(seed=0)`` (from the disk
-    cache, as a rule, where the runs left it), without building that env.
-
-    Args:
-        objects: the object specs.
-        env_kwargs: the runs' env arguments.
-        workspace: the runs' workspace, whose N x N query grid the surfaces lie on.
-
-    Returns:
-        The surfaces by object spec, x along the first axis.
-    """
-    n = workspace.query_grid_n
-    return {obj: scan_object_spec(obj, seed=0, **scan_kwargs(env_kwargs)).surface_m.reshape(n, n) for obj in objects}
 
 
 def _benchmark_command(args: argparse.Namespace) -> int:
@@ -300,7 +391,7 @@ def _benchmark_command(args: argparse.Namespace) -> int:
 
 
 def _run_command(args: argparse.Namespace) -> int:
-    """``tactile-explore run``: one episode, its RMSE at a few contacts, and with ``--video`` a GIF.
+    """``tactile-explore run``: one episode, its RMSE at a few contacts, and with ``--video`` an animation.
 
     Args:
         args: the parsed options of the ``run`` subcommand.
@@ -309,14 +400,17 @@ def _run_command(args: argparse.Namespace) -> int:
         0.
 
     Raises:
-        SystemExit: the agent spec or the object is wrong.
+        UsageError: before the episode, the agent, the object, the env arguments or the video path is wrong.
     """
-    try:
-        agent = AgentSpec.parse(args.agent)
-    except ValueError as error:
-        raise SystemExit(str(error)) from error
-    _check_objects_load([args.object], _env_workspace({}))
-    rows = run_and_show(agent, args.object, args.contacts, args.seed, args.video, args.frame_every)
+    env_kwargs = _parsed_env_kwargs(args.env_kwargs)
+    _check_video_path(args.video)
+    check_plan(
+        [args.object], [args.agent], args.contacts, env_kwargs, objects_option="--object", agents_option="--agent"
+    )
+    agent = AgentSpec.parse(args.agent)
+    rows = run_and_show(
+        agent, args.object, args.contacts, args.seed, args.video, args.frame_every, env_kwargs=env_kwargs
+    )
     for row in rows:
         if row["step"] in (1, 10, 25, 50, 100, 150) or row["step"] == args.contacts:
             print(f"contact {row['step']:4d}: RMSE {row['rmse_mm']:6.2f} mm  on object {bool(row['on_object'])}")
@@ -362,70 +456,162 @@ def _cache_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The command line: the ``benchmark``, ``run``, ``cache`` and ``demo`` subcommands.
+DESCRIPTION = """\
+Active tactile exploration on TactileExplore-v0: benchmark exploration agents (the paper's
+GP classification, GP regression and random policies, a raster scan, an oracle, learned
+explorers), run and show one episode, or run a short demo.
 
-    Returns:
-        The parser; each subcommand sets ``handler`` to the function that runs it.
+The whole plan is checked before the first run: every object loads, every agent spec resolves
+(a learned model loads and was trained for --contacts), the env accepts --env-kwargs, and
+--video names a file type that can be written. A mistake is a usage error (exit status 2)."""
+
+EPILOG = """\
+exit status: 0 every run finished; 1 a run failed, or none finished; 2 a usage error (nothing
+was run); 130 interrupted (finished runs are kept: run the same command again to resume)."""
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Every option's default after its help; descriptions and epilogs as written, paragraphs kept."""
+
+
+def _agents_help() -> str:
+    """The agent names and presets of the registry, for the help of ``--agents`` and ``--agent``."""
+    presets = [f"{name}:{preset}" for name in AGENT_NAMES for preset in agent_class(name).presets]
+    return (
+        f"agents: {', '.join(AGENT_NAMES)}; presets: {', '.join(presets)}; "
+        "learned:PATH plays a trained model (NAME.pt with NAME.json beside it, or a stable-baselines3 .zip; "
+        "learned alone: the shipped policy). learned:PATH loads a stable-baselines3 zip with pickle: "
+        "load only files you trust"
+    )
+
+
+def _add_env_kwargs(parser: argparse.ArgumentParser, what: str) -> None:
+    """The ``--env-kwargs KEY=VALUE ...`` option, the same for ``benchmark`` and ``run``.
+
+    Args:
+        parser: the subcommand's parser.
+        what: which envs take the arguments and where they are recorded, for the help.
     """
-    positive = integer_argument(1)
-    parser = argparse.ArgumentParser(prog="tactile-explore", description=__doc__)
-    commands = parser.add_subparsers(dest="command", required=True)
-
-    bench = commands.add_parser("benchmark", help="run every (object, agent, run) and write results, summary and plots")
-    bench.add_argument(
-        "--objects", default=PAPER_OBJECTS, help="comma-separated: built-in names, 'all', mesh files, random:SEED"
-    )
-    bench.add_argument(
-        "--agents",
-        default=DEFAULT_AGENTS,
-        help="comma-separated: random, gpr, gpc, grid, oracle, learned:PATH, gpc:PRESET. "
-        "learned:PATH loads a stable-baselines3 zip with pickle: load only files you trust",
-    )
-    bench.add_argument("--runs", type=positive, default=10)
-    bench.add_argument("--contacts", type=positive, default=150)
-    bench.add_argument("--jobs", type=positive, default=2)
-    bench.add_argument(
-        "--seed", type=int, default=0, help="base seed; run k of an object has the same seed for every agent"
-    )
-    bench.add_argument("--out", default="results")
-    bench.add_argument("--backend", choices=("joblib", "ray"), default="joblib")
-    bench.add_argument(
-        "--address", default=None, help="Ray cluster address for --backend ray (default: start a local Ray)"
-    )
-    bench.add_argument(
-        "--target-rmse", type=float, default=3.0, help="RMSE [mm] for the contacts/robot-time-to-target columns"
-    )
-    bench.add_argument(
+    parser.add_argument(
         "--env-kwargs",
         nargs="+",
         default=[],
         metavar="KEY=VALUE",
-        help="env arguments for every run, e.g. contact_noise_m=0.001 contact_report=fingertip random_pose=True "
-        "(values are Python literals or bare words; recorded in each run's identity and in summary.json)",
+        help="env arguments, e.g. contact_noise_m=0.001 contact_report=fingertip random_pose=True: Python literals "
+        f"or bare words, read without running code and checked on a real env before anything runs; {what}",
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line: the ``benchmark``, ``run``, ``cache`` and ``demo`` subcommands.
+
+    Returns:
+        The parser; each subcommand sets ``handler`` to the function that runs it and
+        ``command_parser`` to its own parser, which reports a :class:`UsageError`.
+    """
+    positive = integer_argument(1)
+    contacts = integer_argument(1, MAX_CONTACTS_LIMIT)
+    parser = argparse.ArgumentParser(
+        prog="tactile-explore", description=DESCRIPTION, epilog=EPILOG, formatter_class=_HelpFormatter
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def add_command(name: str, summary: str, description: str, epilog: str | None = EPILOG) -> argparse.ArgumentParser:
+        command = commands.add_parser(
+            name, help=summary, description=description, epilog=epilog, formatter_class=_HelpFormatter
+        )
+        command.set_defaults(command_parser=command)
+        return command
+
+    bench = add_command(
+        "benchmark",
+        "run every (object, agent, run) and write results, summary and plots",
+        "Run every (object, agent, run) not yet done in --out, then write results.csv, summary.md,\n"
+        "summary.json, rmse_curves.png (paper Fig. 7) and contact_locations.png (paper Fig. 8).\n"
+        "Run k of an object has the same seed for every agent. An interrupted benchmark resumes:\n"
+        "the runs already in OUT/runs are kept and skipped.",
+    )
+    bench.add_argument(
+        "--objects",
+        default=PAPER_OBJECTS,
+        help="comma-separated object specs: built-in names (arch, sawtooth, wave, ridge, block, rounded_block), "
+        "all (those six), mesh files (.obj, .stl, .urdf), random:K or random:A-B (fixed procedural shapes; the "
+        "families random and random-test are refused, since every agent must meet the same objects)",
+    )
+    bench.add_argument("--agents", default=DEFAULT_AGENTS, help=f"comma-separated agent specs. {_agents_help()}")
+    bench.add_argument("--runs", type=positive, default=10, help="runs per object and agent")
+    bench.add_argument("--contacts", type=contacts, default=150, help="contact budget of every episode")
+    bench.add_argument(
+        "--jobs",
+        type=positive,
+        default=2,
+        help="runs at once: joblib worker processes, or with --backend ray the Ray tasks in flight "
+        "(1 with joblib: one run after the other, in this process)",
+    )
+    bench.add_argument(
+        "--seed", type=int, default=0, help="base seed; run k of an object has the same seed for every agent"
+    )
+    bench.add_argument("--out", default="results", help="output folder (OUT/runs holds one file per finished run)")
+    bench.add_argument(
+        "--backend",
+        choices=("joblib", "ray"),
+        default="joblib",
+        help="joblib: worker processes on this machine; ray: Ray tasks, one CPU each (needs the ray extra)",
+    )
+    bench.add_argument("--address", default=None, help="Ray cluster address for --backend ray; None starts a local Ray")
+    bench.add_argument(
+        "--target-rmse", type=float, default=3.0, help="RMSE [mm] of the contacts- and robot-time-to-target columns"
+    )
+    _add_env_kwargs(bench, "for every run, recorded in its identity and in summary.json")
     bench.add_argument(
         "--reference",
         default="gpc",
-        help="agent the paired Wilcoxon p-values compare every other agent with (default gpc; none: no tests)",
+        help="agent the paired Wilcoxon p-values compare every other agent with, one of --agents "
+        "(none: no tests; the default gpc, when not benchmarked, means none)",
     )
     bench.set_defaults(handler=_benchmark_command)
 
-    one = commands.add_parser("run", help="run one episode and show it")
-    one.add_argument("--agent", default="gpc")
-    one.add_argument("--object", default="arch")
-    one.add_argument("--contacts", type=positive, default=150)
-    one.add_argument("--seed", type=int, default=0)
-    one.add_argument("--video", default=None, help="write a GIF of the episode here")
+    one = add_command(
+        "run",
+        "run one episode and show it",
+        "Run one episode, print its RMSE at a few contacts and, with --video, write it as an animation\n"
+        "(the scene, the reconstruction and the agent's decision map, frame by frame).",
+        epilog="exit status: 0 the episode ran; 2 a usage error (nothing was run).",
+    )
+    one.add_argument("--agent", default="gpc", help=f"agent spec. {_agents_help()}")
+    one.add_argument(
+        "--object",
+        default="arch",
+        help="object spec: a built-in name, a mesh file, random or random-test (a new shape every episode), random:K",
+    )
+    one.add_argument("--contacts", type=contacts, default=150, help="contact budget of the episode")
+    one.add_argument("--seed", type=int, default=0, help="seed of the env and of the agent")
+    one.add_argument(
+        "--video",
+        default=None,
+        help=f"write the episode as an animation to this file, ending in {' or '.join(VIDEO_SUFFIXES)} "
+        "(.mp4 needs the video extra: imageio and imageio-ffmpeg)",
+    )
     one.add_argument("--frame-every", type=positive, default=1, help="one video frame every N contacts")
+    _add_env_kwargs(one, "for the episode's env")
     one.set_defaults(handler=_run_command)
 
-    stored = commands.add_parser("cache", help="the disk cache of benchmark scans: its folder, size and bound")
+    stored = add_command(
+        "cache",
+        "the disk cache of benchmark scans: its folder, size and bound",
+        "Show the disk cache of benchmark scans (TACTILE_ENV_CACHE_DIR): its folder, size and bound\n"
+        "(TACTILE_ENV_CACHE_MAX_BYTES; the least recently used scans go first).",
+        epilog=None,
+    )
     stored.add_argument("--clear", action="store_true", help="remove every stored scan first")
     stored.set_defaults(handler=_cache_command)
 
-    short = commands.add_parser("demo", help="a short version of the paper benchmark")
-    short.add_argument("--out", default="results/demo")
+    short = add_command(
+        "demo",
+        "a short version of the paper benchmark",
+        "A short version of the paper benchmark: arch and block x random, gpr, gpc x 3 runs x 100 contacts.",
+    )
+    short.add_argument("--out", default="results/demo", help="output folder")
     short.set_defaults(handler=_demo_command)
     return parser
 
@@ -438,9 +624,17 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
         The exit status of the subcommand.
+
+    Raises:
+        SystemExit: status 2 for a mistake in the command line (argparse's, or a :class:`UsageError`
+            of the subcommand: its usage and the message on stderr), 0 after ``--help``.
     """
     args = build_parser().parse_args(argv)
-    return args.handler(args)
+    try:
+        return args.handler(args)
+    except UsageError as error:
+        command_parser: argparse.ArgumentParser = args.command_parser
+        command_parser.error(str(error))
 
 
 if __name__ == "__main__":

@@ -6,8 +6,12 @@ import ast
 from collections.abc import Sequence
 from typing import Any
 
-#: Env arguments the benchmark sets itself (``--objects``, ``--contacts``) or that make no sense in it.
-RESERVED = ("object", "max_contacts", "render_mode")
+#: The env arguments that the command sets itself, each with the option that sets it.
+RESERVED: dict[str, str] = {
+    "object": "--objects (run: --object)",
+    "max_contacts": "--contacts",
+    "render_mode": "run --video (rgb_array; the benchmark renders nothing)",
+}
 
 
 def parse_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
@@ -34,7 +38,9 @@ def parse_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
         if not equals or not key.isidentifier():
             raise ValueError(f"--env-kwargs takes KEY=VALUE items with KEY an argument name, got {item!r}")
         if key in RESERVED:
-            raise ValueError(f"--env-kwargs: {key} is set by the benchmark itself (allowed: any other env argument)")
+            raise ValueError(
+                f"--env-kwargs: {key} is set by {RESERVED[key]}, not here (allowed: any other env argument)"
+            )
         if key in kwargs:
             raise ValueError(f"--env-kwargs: {key} is given twice")
         try:

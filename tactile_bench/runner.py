@@ -27,6 +27,7 @@ import csv
 import enum
 import hashlib
 import io
+import itertools
 import json
 import math
 import os
@@ -329,11 +330,11 @@ def execute(
     """Run the specs and yield their outcomes as they finish (in any order).
 
     ``specs`` is read as runs are started: serially one by one, by joblib a few (2 x ``jobs``)
-    ahead of the workers, by Ray all at once.
+    ahead of the workers, by Ray one as each of the ``jobs`` runs in flight finishes.
 
     Args:
         specs: the runs.
-        jobs: parallel workers of the joblib backend (1: serially, in this process).
+        jobs: runs at once: joblib worker processes (1: serially, in this process), or Ray tasks in flight.
         backend: ``joblib`` or ``ray``.
         address: the Ray cluster for ``backend="ray"`` (None: start a local Ray).
 
@@ -341,7 +342,7 @@ def execute(
         The outcome of each run.
     """
     if backend == "ray":
-        yield from _execute_ray(specs, address)
+        yield from _execute_ray(specs, jobs, address)
     elif jobs == 1:
         for spec in specs:
             yield _guarded(spec)
@@ -349,8 +350,12 @@ def execute(
         yield from Parallel(n_jobs=jobs, return_as="generator_unordered")(delayed(_guarded)(s) for s in specs)
 
 
-def _execute_ray(specs: Iterable[RunSpec], address: str | None) -> Iterator[Outcome]:
-    """The outcomes of ``specs`` run as Ray tasks, one CPU each, in the order they finish."""
+def _execute_ray(specs: Iterable[RunSpec], jobs: int, address: str | None) -> Iterator[Outcome]:
+    """The outcomes of ``specs`` run as Ray tasks, one CPU each, at most ``jobs`` at once, in the order they finish.
+
+    A run is submitted when one in flight finishes, so that ``specs`` is read (and each run
+    claimed, see :func:`run_benchmark`) only as it starts, as with joblib.
+    """
     try:
         import ray  # the optional ray extra: imported only when its backend is asked for
     except ImportError as error:
@@ -359,10 +364,12 @@ def _execute_ray(specs: Iterable[RunSpec], address: str | None) -> Iterator[Outc
     if started_here:
         ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
     remote = ray.remote(num_cpus=1)(_guarded)
-    pending = [remote.remote(spec) for spec in specs]
+    waiting = iter(specs)
+    pending = [remote.remote(spec) for spec in itertools.islice(waiting, jobs)]
     try:
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
+            pending.extend(remote.remote(spec) for spec in itertools.islice(waiting, 1))
             yield ray.get(done[0])
     finally:
         if started_here:
@@ -392,7 +399,7 @@ def run_benchmark(
     Args:
         specs: the runs, as :func:`plan` makes them.
         out: the output folder (``out/runs``, ``out/results.csv``, ``out/errors.csv``).
-        jobs: parallel workers of the joblib backend.
+        jobs: runs at once: joblib worker processes, or Ray tasks in flight.
         backend: ``joblib`` or ``ray``.
         address: the Ray cluster for ``backend="ray"`` (None: start a local Ray).
         progress: called with each outcome as it comes.

@@ -42,21 +42,34 @@ _LIBC = ctypes.CDLL(None)
 
 
 @contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """Silence C-level stdout: pybullet prints a banner on import and on every connection."""
+def _quiet_output(*fds: int) -> Iterator[None]:
+    """Send C-level output on the file descriptors ``fds`` to /dev/null, restoring them after.
+
+    pybullet's C code writes to the descriptors themselves, past Python's ``sys.stdout`` and
+    ``sys.stderr``: "pybullet build time: ..." on stderr at import, and more on stdout at every
+    connection. A Python exception raised inside the block is printed after it, when the
+    descriptors are back.
+
+    Args:
+        fds: the descriptors to silence (1: stdout, 2: stderr).
+    """
     sys.stdout.flush()
-    saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    sys.stderr.flush()
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    saved = {fd: os.dup(fd) for fd in fds}
     try:
-        os.dup2(devnull, 1)
+        for fd in fds:
+            os.dup2(devnull, fd)
         yield
     finally:
-        _LIBC.fflush(None)  # C's stdout buffer still holds the banner: flush it into /dev/null
-        os.dup2(saved, 1)
-        os.close(saved)
+        _LIBC.fflush(None)  # C's buffers may still hold the banner: flush them into /dev/null
+        for fd, copy in saved.items():
+            os.dup2(copy, fd)
+            os.close(copy)
         os.close(devnull)
 
 
-with _quiet_stdout():
+with _quiet_output(1, 2):
     import pybullet
     from pybullet_utils import bullet_client
 
@@ -137,7 +150,7 @@ class Simulation:
 
     def _connect(self) -> None:
         """A fresh physics server with the table (and the finger, if there was one)."""
-        with _quiet_stdout():
+        with _quiet_output(1):
             self._client = bullet_client.BulletClient(connection_mode=self._mode)
         # The file cache would outlive the meshes and alias any path seen before (module docstring).
         self._client.setPhysicsEngineParameter(enableFileCaching=0)

@@ -2,11 +2,12 @@
 
 import csv
 import json
+import sys
 
 import numpy as np
 import pytest
 
-from tactile_bench import cli
+from tactile_bench import cli, runner
 from tactile_bench.runner import RESULT_COLUMNS, plan, run_benchmark
 from tactile_bench.summary import load_curves, summarise
 
@@ -117,9 +118,11 @@ def test_cli_benchmark_writes_summary_and_plots(tmp_path, capsys):
         (["benchmark", "--objects", "random"], "random:SEED"),
     ],
 )
-def test_cli_rejects_bad_specs_with_a_clear_message(argv, message):
-    with pytest.raises(SystemExit, match=message):
+def test_cli_rejects_bad_specs_with_a_clear_message(argv, message, capsys):
+    with pytest.raises(SystemExit) as stopped:
         cli.main(argv)
+    assert stopped.value.code == 2  # a usage error, as argparse's own
+    assert message in capsys.readouterr().err
 
 
 def test_resume_never_reuses_runs_made_with_other_settings(tmp_path):
@@ -129,3 +132,65 @@ def test_resume_never_reuses_runs_made_with_other_settings(tmp_path):
     counts = run_benchmark(plan(["arch"], ["random"], runs=1, contacts=5, base_seed=9), tmp_path, jobs=1)
     assert counts["done"] == 1
     assert len(_rows(tmp_path / "results.csv")) == 5
+
+
+class _FakeRay:
+    """Just enough of Ray for the runner: a task runs when submitted, and the most tasks in flight is recorded."""
+
+    def __init__(self):
+        self.initialised = False
+        self.in_flight = 0
+        self.most_in_flight = 0
+
+    def is_initialized(self):
+        return self.initialised
+
+    def init(self, **kwargs):
+        self.initialised = True
+
+    def shutdown(self):
+        self.initialised = False
+
+    def remote(self, num_cpus):
+        ray = self
+
+        def wrap(function):
+            class Task:
+                @staticmethod
+                def remote(spec):
+                    ray.in_flight += 1
+                    ray.most_in_flight = max(ray.most_in_flight, ray.in_flight)
+                    return function(spec)  # the result stands for its object ref
+
+            return Task
+
+        return wrap
+
+    def wait(self, pending, num_returns):
+        self.in_flight -= 1
+        return pending[:1], pending[1:]
+
+    def get(self, ref):
+        return ref
+
+
+@pytest.mark.parametrize("jobs", [1, 3])
+def test_ray_runs_at_most_jobs_at_once_and_reads_the_specs_as_it_starts_them(monkeypatch, jobs):
+    ray = _FakeRay()
+    monkeypatch.setitem(sys.modules, "ray", ray)
+    monkeypatch.setattr(runner, "_guarded", lambda spec: runner.Outcome(spec, [], None, 0.0))
+    specs = plan(["arch"], ["random"], runs=7, contacts=2, base_seed=0)
+    drawn = []
+
+    def reading():
+        for spec in specs:
+            drawn.append(spec)
+            yield spec
+
+    outcomes = []
+    for outcome in runner.execute(reading(), jobs, backend="ray"):
+        outcomes.append((outcome, len(drawn)))
+    assert sorted(o.spec.run for o, _ in outcomes) == list(range(7))
+    assert ray.most_in_flight == jobs
+    assert outcomes[0][1] == jobs + 1  # the first outcome comes when one more run has started, not all seven
+    assert not ray.initialised  # the Ray it started is shut down

@@ -14,6 +14,7 @@ from PIL import Image
 from agents import AgentSpec
 from tactile_bench import cli, runner
 from tactile_bench.figure_style import SAVE_DPI, new_figure, rgb_pixels, save_figure
+from tactile_bench.plots import benchmark_height_maps_m
 from tactile_bench.video import run_and_show
 from tactile_env.env import TactileExploreEnv
 from tactile_env.workspace import Workspace
@@ -22,29 +23,39 @@ from tactile_env.workspace import Workspace
 def test_agent_specs_follow_the_registry_grammar() -> None:
     assert cli.parse_agents(" gpc:authors_code , random") == ["gpc:authors_code", "random"]
     for bad, message in (("gpx", "unknown agent 'gpx'"), ("gpc:nope", "unknown preset"), ("random,,gpr", "comma")):
-        with pytest.raises(SystemExit, match=message):
+        with pytest.raises(cli.UsageError, match=f"--agents: .*{message}"):
             cli.parse_agents(bad)
 
 
 def test_object_lists_expand_ranges_and_refuse_families() -> None:
     assert cli.parse_objects("arch,random:1-3") == ["arch", "random:1", "random:2", "random:3"]
     for family in ("random", "random-test"):
-        with pytest.raises(SystemExit, match=f"--objects: .*{family}:SEED"):
+        with pytest.raises(cli.UsageError, match=f"--objects: .*{family}:SEED"):
             cli.parse_objects(family)
 
 
-def test_the_run_command_refuses_a_bad_agent_before_any_env(monkeypatch) -> None:
-    monkeypatch.setattr(cli, "run_and_show", lambda *args: pytest.fail("an episode ran"))
-    with pytest.raises(SystemExit, match="unknown preset"):
-        cli.main(["run", "--agent", "gpc:nope"])
-
-
-@pytest.mark.parametrize("option", ["--runs", "--contacts", "--jobs"])
-def test_counts_below_one_are_usage_errors(option: str, capsys) -> None:
+def test_the_run_command_refuses_a_bad_agent_before_any_env(monkeypatch, capsys) -> None:
+    monkeypatch.setattr(cli, "run_and_show", lambda *args, **kwargs: pytest.fail("an episode ran"))
     with pytest.raises(SystemExit) as stopped:
-        cli.main(["benchmark", option, "0"])
+        cli.main(["run", "--agent", "gpc:nope"])
     assert stopped.value.code == 2
-    assert "must be a positive integer" in capsys.readouterr().err
+    assert "--agent: unknown preset" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--runs", "0", "must be a positive integer"),
+        ("--jobs", "0", "must be a positive integer"),
+        ("--contacts", "0", "must be an integer in [1, 10000]"),
+        ("--contacts", "10001", "must be an integer in [1, 10000]"),  # the env's MAX_CONTACTS_LIMIT
+    ],
+)
+def test_counts_out_of_range_are_usage_errors(option: str, value: str, message: str, capsys) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        cli.main(["benchmark", option, value])
+    assert stopped.value.code == 2
+    assert message in capsys.readouterr().err
 
 
 def test_the_demo_and_the_command_call_one_typed_benchmark(monkeypatch, tmp_path: Path) -> None:
@@ -130,14 +141,31 @@ def test_a_failing_pre_scan_is_left_to_the_runs(monkeypatch) -> None:
     runner._prepare_ground_truths(runner.plan(["missing.obj"], ["random"], 1, 3, 0))
 
 
-def test_the_figure_background_is_the_runs_scan() -> None:
+def test_the_figure_background_is_the_shown_runs_scan() -> None:
     # the seed poses the object; a coarse scan keeps the test fast
     env_kwargs = {"random_pose": True, "contact_noise_m": 0.001, "ground_truth_spacing_m": 0.02}
-    (height_m,) = cli._height_maps(["arch"], env_kwargs, Workspace()).values()
+    seed = runner.run_seed(0, "arch", 0)  # run 0 of the benchmark, which Fig. 8 shows
+    (height_m,) = benchmark_height_maps_m(["arch"], {"arch": seed}, env_kwargs).values()
     env = TactileExploreEnv(object="arch", max_contacts=1, **env_kwargs)
     try:
-        env.reset(seed=0)
+        env.reset(seed=seed)
         n = env.workspace.query_grid_n
         assert np.array_equal(height_m, env.truth.surface_m.reshape(n, n))
     finally:
         env.close()
+
+
+def test_the_run_command_gives_its_env_kwargs_to_the_episode(monkeypatch, capsys) -> None:
+    calls = []
+
+    def episode(*args, **kwargs):
+        calls.append((args, kwargs))
+        return [{"step": 2, "rmse_mm": 1.0, "on_object": True}]
+
+    monkeypatch.setattr(cli, "run_and_show", episode)
+    argv = ["run", "--agent", "random", "--contacts", "2", "--env-kwargs", "contact_noise_m=0.001", "random_pose=True"]
+    assert cli.main(argv) == 0
+    ((args, kwargs),) = calls
+    assert args == (AgentSpec("random"), "arch", 2, 0, None, 1)
+    assert kwargs == {"env_kwargs": {"contact_noise_m": 0.001, "random_pose": True}}
+    assert "contact    2: RMSE   1.00 mm" in capsys.readouterr().out

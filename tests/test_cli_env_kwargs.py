@@ -19,7 +19,8 @@ def test_env_kwargs_are_literals_or_bare_words() -> None:
     ("items", "message"),
     [
         (["noise"], "KEY=VALUE"),
-        (["max_contacts=3"], "set by the benchmark"),
+        (["max_contacts=3"], "max_contacts is set by --contacts"),
+        (["object=arch"], "object is set by --objects"),
         (["a=1", "a=2"], "given twice"),
         (["a=__import__('os').system('true')"], "literal or a bare word"),
     ],
