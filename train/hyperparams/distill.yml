@@ -38,4 +38,5 @@ TactileExplore-v0:
   channels_last: true          # ~35 % faster convolutions on one CPU core
   validation_objects: "random:1000-1009"  # train-family shapes, never trained on: model selection
   validation_runs: 2
-  eval_runs: 3                 # episodes per held-out object (--eval-objects), reported only
+  eval_runs: 1                 # episodes per held-out object (--eval-objects), reported only (tactile-explore
+                               # benchmark --runs 10 gives the figures to publish)
