@@ -238,6 +238,7 @@ class _Run:
             tqdm.write(text)
 
     def record(self, round_index: int, **entries: Any) -> None:
+        """Add entries to the round's record in ``rounds.json`` (the figures of the invocation that did the work)."""
         self.records.setdefault(str(round_index), {"round": round_index}).update(entries)
         _write_json(self.out_dir / layout.ROUNDS_FILE, self.records)
 
@@ -328,14 +329,16 @@ class _Run:
             f"held-out states' loss {stats.validation_loss:.4f}"
         )
 
-    def write_model(self, round_index: int, state: FitState) -> Path:
-        """``models/round<RR>.pt``, from the fit's state at the round's end (its checkpoint if the fit is past it)."""
+    def write_model(self, round_index: int, state: FitState, fitted_now: bool) -> Path:
+        """``models/round<RR>.pt``: written from a fit just done; else kept if it loads, else rewritten from the
+        fit's state at the round's end (its checkpoint if the fit is past it)."""
         path = model_path(self.out_dir, round_index)
-        try:
-            load_model(path)
-            return path
-        except (FileNotFoundError, ValueError):
-            pass
+        if not fitted_now:
+            try:
+                load_model(path)
+                return path
+            except (FileNotFoundError, ValueError):
+                pass
         n_steps = self.config.steps_of_round(round_index)
         if (state.round_index, state.step) != (round_index, n_steps):
             end = checkpoint_path(self.out_dir, round_index, n_steps)
@@ -451,9 +454,10 @@ def distill(
                 run.say(f"resuming from {start_from} (round {state.round_index}, step {state.step})")
             for round_index in range(config.rounds):
                 n_steps = config.steps_of_round(round_index)
-                if (state.round_index, state.step) < (round_index, n_steps):
+                fitted_now = (state.round_index, state.step) < (round_index, n_steps)
+                if fitted_now:
                     run.fit(state, round_index, stop)
-                model = run.write_model(round_index, state)
+                model = run.write_model(round_index, state, fitted_now)
                 run.evaluate(round_index, model, stop)
             return run.ship()
     finally:
