@@ -36,6 +36,10 @@ from tactile_env.workspace import Workspace
 #: The PPO policy of the first release, kept as a baseline (``learned:agents/policies/ppo_tactile.pt``).
 PPO_POLICY = Path(__file__).resolve().parent / "policies" / "ppo_tactile.pt"
 
+#: The distilled explorer trained by ``python -m train --algo distill`` with the shipped config
+#: (``agents/policies/distilled_explorer.yml`` is its run's record); ``learned:agents/policies/distilled_explorer.pt``.
+DISTILLED_POLICY = Path(__file__).resolve().parent / "policies" / "distilled_explorer.pt"
+
 #: The explorer shipped with the package (``learned`` without a path), a file that runs no code when loaded.
 SHIPPED_POLICY = PPO_POLICY
 

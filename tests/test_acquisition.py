@@ -25,11 +25,21 @@ from agents.acquisition import (
     n_parameters,
     save_model,
 )
-from agents.learned import KIND_OF_FORMAT, PPO_POLICY, LearnedAgent, UntrustedFileWarning, policy_files, policy_kind
+from agents.learned import (
+    DISTILLED_POLICY,
+    KIND_OF_FORMAT,
+    PPO_POLICY,
+    LearnedAgent,
+    UntrustedFileWarning,
+    policy_files,
+    policy_kind,
+)
 from tactile_env.cells import CellGrid, cell_channels
 from tactile_env.env import TactileExploreEnv
+from tactile_env.objects import expand_object_specs
 from tactile_env.observation import build_observation
 from tactile_env.workspace import Workspace
+from train.distill.config import train_family_shape
 
 WORKSPACE = Workspace()
 GRID = CellGrid(WORKSPACE, 40)
@@ -262,3 +272,14 @@ def test_a_file_of_no_known_kind_is_refused(model_path, tmp_path):
         policy_kind(path)
     with pytest.raises(ValueError, match="query grid"):
         AcquisitionAgent(Workspace(query_grid_n=40), path=model_path).load()
+
+
+def test_the_distilled_explorer_in_the_package_is_weights_only_small_and_trained_on_the_train_family():
+    model = load_model(DISTILLED_POLICY)  # every field and the digest checked
+    assert DISTILLED_POLICY.stat().st_size <= MAX_MODEL_BYTES
+    assert policy_kind(DISTILLED_POLICY) == "distilled"
+    config = model.description["training"]["config"]
+    assert all(train_family_shape(spec) is not None for spec in expand_object_specs(config["objects"]))
+    assert not set(config["validation_objects"]) & set(expand_object_specs(config["objects"]))
+    action, _ = LearnedAgent(WORKSPACE, path=DISTILLED_POLICY, seed=0).predict(_observation(20))
+    assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
