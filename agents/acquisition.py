@@ -173,16 +173,25 @@ def cell_scores(net: AcquisitionNet, channels: np.ndarray) -> np.ndarray:
     It runs on one torch thread (the caller's setting is restored after): one 40 x 40 map gains
     nothing from more, and on a busy machine OpenMP's threads waiting for one another made a
     decision 10 to 40 times slower (100 ms instead of 3 with two threads on two loaded cores).
+    The input is channels-last, as :func:`load_model` lays out the weights: 30 % less CPU per
+    decision than the default layout (4.2 against 3.0 ms for the default net, one thread).
     """
     previous = torch.get_num_threads()
     if previous != 1:
         torch.set_num_threads(1)
     try:
         with torch.inference_mode():
-            return net(torch.from_numpy(channels)[None])[0].numpy()
+            x = torch.from_numpy(channels)[None].contiguous(memory_format=torch.channels_last)
+            return net(x)[0].numpy()
     finally:
         if previous != 1:
             torch.set_num_threads(previous)
+
+
+def channels_last(net: AcquisitionNet) -> AcquisitionNet:
+    """``net`` with its 4-d weights in the channels-last layout (in place), the faster one on CPU."""
+    # Module.to takes memory_format (it converts the 4-d weights), which its type stubs do not list.
+    return net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
 
 
 # -- model files ------------------------------------------------------------------------------
@@ -193,7 +202,7 @@ class LoadedModel:
     """A model read by :func:`load_model`.
 
     Attributes:
-        net: the net, on the CPU, in evaluation mode.
+        net: the net, on the CPU, in evaluation mode, its weights channels-last (:func:`channels_last`).
         n_cells: cells per side of its grid.
         distance_scale_cells: the divisor of its input's channel 2 [cells].
         n_random_initial: the contacts at random cells an episode starts with, as it was trained.
@@ -378,7 +387,7 @@ def load_model(path: str | Path) -> LoadedModel:
     net.load_state_dict(state, strict=True)
     net.eval()
     return LoadedModel(
-        net=net,
+        net=channels_last(net),
         n_cells=description["n_cells"],
         distance_scale_cells=float(description["distance_scale_cells"]),
         n_random_initial=description["n_random_initial"],

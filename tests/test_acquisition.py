@@ -98,8 +98,8 @@ def test_a_model_file_reads_back_as_the_net_it_was_written_from(model_path):
     assert loaded.description["format"] == FORMAT and loaded.description["training"] == {"round": 0}
     assert not loaded.net.training
     x = torch.from_numpy(acquisition_channels(_observation(5)["maps"], 0.5, GRID, 4.0))[None]
-    with torch.inference_mode():
-        assert torch.equal(loaded.net(x), reference.eval()(x))
+    with torch.inference_mode():  # channels-last weights: the same sums in another order
+        torch.testing.assert_close(loaded.net(x), reference.eval()(x), rtol=1e-5, atol=1e-6)
 
 
 def test_the_default_net_fits_the_size_limit(tmp_path):
