@@ -51,7 +51,7 @@ from torch import nn
 from torch.nn import functional
 
 import tactile_env
-from agents.base import Agent, EnvLike
+from agents.base import Agent, EnvLike, ScoreMapInfo
 from agents.policy_paths import config_path
 from tactile_env.cells import DISTANCE_CAP, N_CHANNELS, CellGrid, cell_channels
 from tactile_env.disk_cache import write_atomically
@@ -450,6 +450,7 @@ class AcquisitionAgent(Agent):
     """
 
     score_map = "score"
+    score_map_info = ScoreMapInfo("predicted local error where a tap lands", "max", "mm")
 
     def __init__(
         self,
