@@ -140,6 +140,8 @@ def main() -> None:
             f"{n:8d}  {row['step']:5.2f}  {row['tap']:4.2f}  {row['estimate']:31.2f}  {row['rmse']:4.2f}"
             f"  | {row['full_recompute']:6.2f}"
         )
+    last = max(CHECKPOINTS)
+    print(f"\nsteps per second at {last} contacts (one core): {1000.0 / np.median(times['step'][last]):.0f}")
 
 
 if __name__ == "__main__":

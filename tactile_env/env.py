@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import Any, cast
 
 import gymnasium as gym
@@ -17,6 +19,7 @@ from tactile_env.observation import build_observation, observation_space
 from tactile_env.sim import Simulation, display_problem
 from tactile_env.surface_estimate import SurfaceEstimate
 from tactile_env.validation import check_choice, check_integer, check_number
+from tactile_env.vertical_tap import surface_heights_m
 from tactile_env.workspace import Workspace
 
 MAX_CONTACTS_LIMIT = 10_000  # the observation and the buffers grow with it (10**9 asked for 22 GB)
@@ -106,6 +109,16 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
     - ``fit_mesh``, ``mesh_scale``: for mesh files, fit into the workspace (a bool, default True)
       or scale (None or a finite number > 0).
     - ``ground_truth_spacing_m``: spacing of the benchmark scan [m] (default 0.0025).
+    - ``scan_method``: how the benchmark scan is made (:data:`tactile_env.ground_truth.SCAN_METHODS`):
+      ``"taps"`` (default), a tap of the simulated finger at every node, about 1 s per new object;
+      or ``"height_field"``, the vertical tap computed from the mesh
+      (:mod:`tactile_env.vertical_tap`), some tens of ms, for training on many new shapes. With
+      ``"height_field"`` the finger's tap estimate is also computed from the mesh instead of
+      pybullet's ray casts (about 0.3 s a new object), so that a new shape costs about 0.1 s in
+      all. The taps then start their search from another estimate: of 1200 taps on four objects,
+      1188 gave the same contact to 1 µm, all but one within 0.05 mm. The benchmark surface
+      differs from the default's where pybullet reports several contact points or misses one
+      (measured in :mod:`tactile_env.vertical_tap`): published numbers use ``"taps"``.
     - ``image_size_px``: side of the ``rgb_array`` image, an integer in ``IMAGE_SIZE_PX_RANGE`` =
       16 to 4096 px (default 480).
 
@@ -123,7 +136,7 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
       ``robot_time_s``, ``total_robot_time_s``, ``contact_m``, ``waypoint_m``, ``force_n``); the
       unit-less keys they replace (``rmse``, ``start_rmse``, ``rmse_before``, ``robot_time``,
       ``total_robot_time``, ``contact``, ``waypoint``, ``force``) are kept for one release, then
-      removed.
+      removed. ``scan_method`` (its default is v0's scan).
     """
 
     # gym.Env declares metadata an instance attribute, which a ClassVar would contradict
@@ -146,11 +159,12 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
         mesh_scale: float | None = None,
         ground_truth_spacing_m: float = 0.0025,
         image_size_px: int = 480,
+        scan_method: str = "taps",
     ) -> None:
         # Every check comes before anything is allocated or built (the observation space, pybullet).
         check_integer("max_contacts", max_contacts, 1, MAX_CONTACTS_LIMIT)
         check_choice("render_mode", render_mode, [None, *self.metadata["render_modes"]])
-        workspace, finger = check_scan_arguments(workspace, finger, contact_report, ground_truth_spacing_m)
+        workspace, finger = check_scan_arguments(workspace, finger, contact_report, ground_truth_spacing_m, scan_method)
         check_number("contact_noise_m", contact_noise_m, 0.0, unit="m")
         check_number("taxel_noise", taxel_noise, 0.0, unit="taxel units")
         check_integer("image_size_px", image_size_px, *IMAGE_SIZE_PX_RANGE)
@@ -187,6 +201,7 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
             mesh_scale=mesh_scale,
             ground_truth_spacing_m=ground_truth_spacing_m,
             image_size_px=image_size_px,
+            scan_method=scan_method,
         )
         self.workspace = workspace
         self.finger_config = finger
@@ -202,6 +217,7 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
         self.mesh_scale = mesh_scale
         self.ground_truth_spacing_m = float(ground_truth_spacing_m)
         self.image_size_px = int(image_size_px)
+        self.scan_method = scan_method
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         # gymnasium types a Dict space as a space of its sub-spaces, not of the observations it holds
@@ -259,9 +275,18 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
         mesh = self._objects.draw(self.np_random)
         if mesh.cache_key() != self._scene_key:
             self._simulation.set_object(mesh.vertices_m, mesh.faces)
-            self._finger.prepare_scene(mesh.cache_key())
+            # With the height-field scan the finger's surface comes from the mesh too, not from rays.
+            heights_m: Callable[[np.ndarray], np.ndarray] | None = None
+            if self.scan_method == "height_field":
+                heights_m = functools.partial(surface_heights_m, vertices_m=mesh.vertices_m, faces=mesh.faces)
+            self._finger.prepare_scene(mesh.cache_key(), heights_m)
             self.truth = ground_truth(
-                self._finger, mesh.cache_key(), self.ground_truth_spacing_m, contact_report=self.contact_report
+                self._finger,
+                mesh.cache_key(),
+                self.ground_truth_spacing_m,
+                contact_report=self.contact_report,
+                scan_method=self.scan_method,
+                mesh=mesh,
             )
             self._scene_key = mesh.cache_key()
         self.mesh = mesh

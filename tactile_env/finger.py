@@ -33,6 +33,7 @@ return at ``move_speed_m_s``, and every extension and retraction at ``tap_speed_
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +50,9 @@ TAXEL_MAX = 250.0
 #: fingertip frame is at detection (what a robot's forward kinematics give).
 CONTACT_REPORTS: tuple[str, ...] = ("surface", "fingertip")
 N_TAXELS = 12
+#: Rings of vertices between the pad's centre and its rim, and vertices per ring, of the collision hull.
+HULL_RINGS = 4
+HULL_SEGMENTS = 16
 #: The scenes' ray-cast surfaces, (origin [m], heights [m]), by scene: about 0.6 MB each, and as
 #: many as the benchmark scans kept in memory.
 _SURFACE_CACHE: BoundedCache[tuple, tuple[float, np.ndarray]] = BoundedCache(64)
@@ -104,7 +108,7 @@ class FingerConfig:
         a, b = self.semi_axes_m
         return self.pad_sag_m * ((np.asarray(u_m) / a) ** 2 + (np.asarray(v_m) / b) ** 2)
 
-    def hull_vertices_m(self, rings: int = 4, segments: int = 16) -> np.ndarray:
+    def hull_vertices_m(self, rings: int = HULL_RINGS, segments: int = HULL_SEGMENTS) -> np.ndarray:
         """Vertices whose convex hull is the fingertip, in its frame.
 
         Args:
@@ -213,15 +217,28 @@ class Finger:
         """Put the hand back above the workspace centre (the start of every episode)."""
         self._hand_xy_m = np.array([0.5 * self.workspace.size_x_m, 0.5 * self.workspace.size_y_m])
 
-    def prepare_scene(self, scene_key: str | None = None) -> None:
+    def prepare_scene(
+        self, scene_key: str | None = None, heights_m: Callable[[np.ndarray], np.ndarray] | None = None
+    ) -> None:
         """Sample the scene's upper surface by ray casting (call after the object changed).
 
         With a ``scene_key`` naming the object's geometry and pose, the sampled surface is kept
         in a per-process cache, so a scene seen before costs nothing.
+
+        Args:
+            scene_key: names the object's geometry and pose (``ObjectMesh.cache_key()``), or None.
+            heights_m: the height of the scene's upper surface at points (n, 2) [m], (n,) [m], in
+                place of pybullet's ray casts (which cost about 0.3 s a scene): for instance
+                :func:`tactile_env.vertical_tap.surface_heights_m` of the object's mesh. It must
+                depend on the scene alone. The taps start their search from this surface, so
+                they can differ from those of the ray casts, within the search's tolerance.
         """
         # The sampled area reaches past the workspace by the pad's size, so the pad enters the key.
+        source = "rays" if heights_m is None else "given"
         cache_key = (
-            None if scene_key is None else (scene_key, self.ENVELOPE_CELL_M, self.workspace, self.config.semi_axes_m)
+            None
+            if scene_key is None
+            else (scene_key, self.ENVELOPE_CELL_M, self.workspace, self.config.semi_axes_m, source)
         )
         cached = None if cache_key is None else _SURFACE_CACHE.get(cache_key)
         if cached is not None:
@@ -236,9 +253,11 @@ class Finger:
         xs = self._origin_m + cell * np.arange(nx)
         ys = self._origin_m + cell * np.arange(ny)
         grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
-        heights = self.simulation.surface_heights(
-            np.column_stack([grid_x.ravel(), grid_y.ravel()]), 2.0 * self.workspace.height_m
-        )
+        points_m = np.column_stack([grid_x.ravel(), grid_y.ravel()])
+        if heights_m is None:
+            heights = self.simulation.surface_heights(points_m, 2.0 * self.workspace.height_m)
+        else:
+            heights = np.asarray(heights_m(points_m), dtype=float)
         heights = heights.reshape(nx, ny)
         # A cell's upper bound: the highest of it and its neighbours, so walls between rays are not missed.
         padded = np.pad(heights, 1, mode="edge")

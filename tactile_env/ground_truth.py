@@ -12,6 +12,20 @@ Two ways in: the env calls :func:`ground_truth` with its own finger, whose scene
 the object; tools that only need an object's benchmark surface call :func:`scan_object_spec`
 with the env's arguments, which builds a headless simulation only when the scan is not cached.
 
+Two scan methods (:data:`SCAN_METHODS`):
+
+- ``"taps"`` (the default, the benchmark's): every node is a tap of the simulated finger
+  (:meth:`tactile_env.finger.Finger.tap`), pybullet's contact queries included; about 1 s a scan.
+- ``"height_field"``: the vertical tap computed from the mesh alone
+  (:func:`tactile_env.vertical_tap.scan_contacts`): the exact first touch of the fingertip's
+  collision hull, then the press and the contact of a tap that meets one contact point; a few tens
+  of milliseconds a scan, for training on many new shapes. Where pybullet reports a single contact
+  point it gives the per-tap result (to 0.05 mm); elsewhere it differs, by up to a few tenths of
+  a millimetre with ``contact_report="fingertip"`` (pybullet's queries miss some contacts with
+  mesh edges and corners, so the per-tap finger sinks into them) and by up to several millimetres
+  with ``"surface"`` (which averages pybullet's contact points over the pressed pad); see
+  :mod:`tactile_env.vertical_tap`. Its scans are stored under their own keys.
+
 Guarantees of the cache:
 
 - **In memory**: the 64 most recently used scans of the process (least recently used out first).
@@ -59,9 +73,11 @@ from tactile_env.bounded_cache import BoundedCache
 from tactile_env.disk_cache import default_cache_dir
 from tactile_env.finger import CONTACT_REPORTS, Finger, FingerConfig
 from tactile_env.object_source import ObjectSource
+from tactile_env.objects import ObjectMesh
 from tactile_env.sim import Simulation
 from tactile_env.surface_estimate import reconstruct_m
 from tactile_env.validation import check_choice, check_integer, check_number
+from tactile_env.vertical_tap import scan_contacts
 from tactile_env.workspace import Workspace, scan_grid_xy_m
 
 GROUND_TRUTH_VERSION = 3  # bump when the tapping or the interpolation changes what is stored, or it was wrong
@@ -69,6 +85,8 @@ _FILE_GLOB = "ground_truth_*.npz"
 _MEMORY_CACHE: BoundedCache[str, GroundTruth] = BoundedCache(64)  # scans by cache key, about 0.1 MB each
 #: The smallest and largest spacing of the benchmark scan's grid [m].
 SPACING_RANGE_M = (0.0005, 0.02)
+#: How a scan is made (module docstring): every node tapped in pybullet, or the vertical tap from the mesh.
+SCAN_METHODS: tuple[str, ...] = ("taps", "height_field")
 #: The env arguments that change an object's benchmark surface, as :func:`scan_object_spec` takes them.
 SCAN_KWARGS: tuple[str, ...] = (
     "workspace",
@@ -79,6 +97,7 @@ SCAN_KWARGS: tuple[str, ...] = (
     "random_pose",
     "pose_offset_m",
     "ground_truth_spacing_m",
+    "scan_method",
 )
 
 
@@ -105,7 +124,12 @@ class GroundTruth:
 
 
 def cache_key(
-    object_key: str, finger: FingerConfig, workspace: Workspace, spacing_m: float, contact_report: str = "surface"
+    object_key: str,
+    finger: FingerConfig,
+    workspace: Workspace,
+    spacing_m: float,
+    contact_report: str = "surface",
+    scan_method: str = "taps",
 ) -> str:
     """A hash of everything the benchmark surface depends on.
 
@@ -115,8 +139,12 @@ def cache_key(
         workspace: the workspace scanned.
         spacing_m: scan grid spacing [m].
         contact_report: how the scan's contacts are reported (:data:`tactile_env.finger.CONTACT_REPORTS`).
+        scan_method: how the scan is made (:data:`SCAN_METHODS`).
+
+    Returns:
+        The key, a hex digest.
     """
-    description = {
+    description: dict[str, Any] = {
         "version": GROUND_TRUTH_VERSION,
         "object": object_key,
         "contact_report": contact_report,
@@ -126,6 +154,9 @@ def cache_key(
         "workspace": dataclasses.asdict(workspace),
         "spacing_m": spacing_m,
     }
+    if scan_method != "taps":
+        # Only the other methods enter the key, so the per-tap scans stored so far keep theirs.
+        description["scan_method"] = scan_method
     return hashlib.sha1(json.dumps(description, sort_keys=True).encode()).hexdigest()
 
 
@@ -136,6 +167,9 @@ def ground_truth(
     cache_dir: Path | None = None,
     cache_max_bytes: int | None = None,
     contact_report: str = "surface",
+    *,
+    scan_method: str = "taps",
+    mesh: ObjectMesh | None = None,
 ) -> GroundTruth:
     """The benchmark surface of the object now in the finger's scene; from the cache when it is there.
 
@@ -149,22 +183,36 @@ def ground_truth(
         contact_report: how the scan's contacts are reported, a key of
             :data:`tactile_env.finger.CONTACT_REPORTS`: the benchmark is scanned the way the
             episode's contacts are reported, so that it stays "the best the robot can do".
+        scan_method: how the scan is made, a key of :data:`SCAN_METHODS` (module docstring).
+        mesh: the object in the finger's scene; ``"height_field"`` scans it, ``"taps"`` needs none.
+
+    Returns:
+        The object's scan.
 
     Raises:
         ValueError: ``cache_max_bytes`` or ``$TACTILE_ENV_CACHE_MAX_BYTES`` is not a
-            non-negative integer (checked before any scan, so a bad setting costs nothing).
+            non-negative integer (checked before any scan, so a bad setting costs nothing); an
+            unknown ``contact_report`` or ``scan_method``; ``"height_field"`` without a mesh.
     """
     limit_bytes = disk_cache.max_bytes(cache_max_bytes)
     check_choice("contact_report", contact_report, CONTACT_REPORTS)
-    key = cache_key(object_key, finger.config, finger.workspace, spacing_m, contact_report)
-    return _cached_scan(
-        key,
-        finger.workspace,
-        spacing_m,
-        lambda: compute_ground_truth(finger, spacing_m, contact_report),
-        cache_dir or default_cache_dir(),
-        limit_bytes,
-    )
+    check_choice("scan_method", scan_method, SCAN_METHODS)
+    scan: Callable[[], GroundTruth]
+    if scan_method == "taps":
+
+        def scan() -> GroundTruth:
+            return compute_ground_truth(finger, spacing_m, contact_report)
+
+    else:
+        if mesh is None:
+            raise ValueError('scan_method="height_field" scans the mesh: pass mesh=')
+        scanned = mesh
+
+        def scan() -> GroundTruth:
+            return compute_height_field_truth(scanned, finger.config, finger.workspace, spacing_m, contact_report)
+
+    key = cache_key(object_key, finger.config, finger.workspace, spacing_m, contact_report, scan_method)
+    return _cached_scan(key, finger.workspace, spacing_m, scan, cache_dir or default_cache_dir(), limit_bytes)
 
 
 def scan_object_spec(
@@ -179,13 +227,15 @@ def scan_object_spec(
     random_pose: bool = False,
     pose_offset_m: float = 0.01,
     ground_truth_spacing_m: float = 0.0025,
+    scan_method: str = "taps",
 ) -> GroundTruth:
     """The benchmark surface of an object spec, as ``TactileExploreEnv(object_spec, **scan_kwargs)`` scans it.
 
     The object is drawn as the env's first episode after ``reset(seed=seed)`` draws it (a family's
     shape and the random pose come from a generator seeded with ``seed``), so the result is that
     env's ``truth``. From the cache when it is there; otherwise a headless :class:`Simulation`
-    and a :class:`Finger` are built for the scan alone, and closed after it.
+    and a :class:`Finger` are built for a per-tap scan alone, and closed after it (a height-field
+    scan needs no simulation).
 
     Args:
         object_spec: the env's ``object`` (a built-in, a mesh file, ``random:K``, or a family).
@@ -199,6 +249,10 @@ def scan_object_spec(
         random_pose: the env's ``random_pose``.
         pose_offset_m: the env's ``pose_offset_m`` [m].
         ground_truth_spacing_m: the env's ``ground_truth_spacing_m``, the scan's spacing [m].
+        scan_method: the env's ``scan_method``, a key of :data:`SCAN_METHODS` (module docstring).
+
+    Returns:
+        The object's scan.
 
     The env's other arguments (``max_contacts``, the noises, the rendering) do not change its
     benchmark surface; :data:`SCAN_KWARGS` names the ones that do, to pick them out of env kwargs.
@@ -208,7 +262,7 @@ def scan_object_spec(
         FileNotFoundError: a mesh file that does not exist.
     """
     limit_bytes = disk_cache.max_bytes()
-    workspace, finger = check_scan_arguments(workspace, finger, contact_report, ground_truth_spacing_m)
+    workspace, finger = check_scan_arguments(workspace, finger, contact_report, ground_truth_spacing_m, scan_method)
     if seed is not None:
         check_integer("seed", seed, 0)
     source = ObjectSource(
@@ -223,6 +277,8 @@ def scan_object_spec(
     spacing_m = float(ground_truth_spacing_m)
 
     def scan() -> GroundTruth:
+        if scan_method == "height_field":
+            return compute_height_field_truth(mesh, finger, workspace, spacing_m, contact_report)
         simulation = Simulation.for_workspace(workspace)
         try:
             simulation.set_object(mesh.vertices_m, mesh.faces)
@@ -232,12 +288,12 @@ def scan_object_spec(
         finally:
             simulation.close()
 
-    key = cache_key(mesh.cache_key(), finger, workspace, spacing_m, contact_report)
+    key = cache_key(mesh.cache_key(), finger, workspace, spacing_m, contact_report, scan_method)
     return _cached_scan(key, workspace, spacing_m, scan, default_cache_dir(), limit_bytes)
 
 
 def check_scan_arguments(
-    workspace: Any, finger: Any, contact_report: Any, spacing_m: Any
+    workspace: Any, finger: Any, contact_report: Any, spacing_m: Any, scan_method: Any = "taps"
 ) -> tuple[Workspace, FingerConfig]:
     """The checks of the scan's arguments (the env's too).
 
@@ -246,14 +302,16 @@ def check_scan_arguments(
         finger: a :class:`FingerConfig`, or None for the default.
         contact_report: a key of :data:`tactile_env.finger.CONTACT_REPORTS`.
         spacing_m: the scan's grid spacing [m].
+        scan_method: a key of :data:`SCAN_METHODS`.
 
     Returns:
         The workspace and the finger, defaults filled in.
 
     Raises:
         TypeError: ``workspace`` or ``finger`` is neither None nor of its type.
-        ValueError: ``contact_report`` is not one of :data:`tactile_env.finger.CONTACT_REPORTS`, or
-            ``spacing_m`` lies outside :data:`SPACING_RANGE_M`.
+        ValueError: ``contact_report`` is not one of :data:`tactile_env.finger.CONTACT_REPORTS`,
+            ``spacing_m`` lies outside :data:`SPACING_RANGE_M`, or ``scan_method`` is not one of
+            :data:`SCAN_METHODS`.
     """
     if workspace is not None and not isinstance(workspace, Workspace):
         raise TypeError(f"workspace must be a tactile_env.Workspace or None, got {type(workspace).__name__}")
@@ -263,6 +321,7 @@ def check_scan_arguments(
     low_m, high_m = SPACING_RANGE_M
     if check_number("ground_truth_spacing_m", spacing_m, low_m, unit="m") > high_m:
         raise ValueError(f"ground_truth_spacing_m must lie in [{low_m}, {high_m}] m, got {spacing_m!r}")
+    check_choice("scan_method", scan_method, SCAN_METHODS)
     return (
         Workspace() if workspace is None else workspace,
         FingerConfig() if finger is None else finger,
@@ -327,6 +386,27 @@ def compute_ground_truth(finger: Finger, spacing_m: float, contact_report: str =
     finger.reset_hand()
     contacts = np.array([r.reported_m(contact_report) for r in results])
     on_object = np.array([r.on_object for r in results])
+    surface = reconstruct_m(workspace, contacts)
+    return GroundTruth(grid_contacts_m=contacts, grid_on_object=on_object, surface_m=surface, spacing_m=spacing_m)
+
+
+def compute_height_field_truth(
+    mesh: ObjectMesh, finger: FingerConfig, workspace: Workspace, spacing_m: float, contact_report: str = "surface"
+) -> GroundTruth:
+    """Scan the object by the vertical tap computed from its mesh, and interpolate onto the query grid.
+
+    Args:
+        mesh: the object, resting on the table.
+        finger: the fingertip.
+        workspace: the workspace scanned.
+        spacing_m: the scan's grid spacing [m].
+        contact_report: a key of :data:`tactile_env.finger.CONTACT_REPORTS` (as :func:`compute_ground_truth`).
+
+    Returns:
+        The scan and the surface it gives on the query grid.
+    """
+    nodes = scan_grid_xy_m(workspace, spacing_m)
+    contacts, on_object = scan_contacts(nodes, mesh.vertices_m, mesh.faces, finger, contact_report)
     surface = reconstruct_m(workspace, contacts)
     return GroundTruth(grid_contacts_m=contacts, grid_on_object=on_object, surface_m=surface, spacing_m=spacing_m)
 

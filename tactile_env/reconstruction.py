@@ -44,6 +44,8 @@ Degenerate inputs
 from __future__ import annotations
 
 import hashlib
+import itertools
+from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
@@ -88,9 +90,18 @@ def natural_neighbour(
         return _collinear_interpolation(xy, z, query_xy)
     # Queries outside the hull, or on its boundary (where the Voronoi cell of q is unbounded
     # and Sibson's interpolant is the linear one along the hull edge), go to the boundary rule.
-    boundary_values, boundary_distance = _hull_boundary_interpolation(triangulation, z, query_xy)
-    inside = (triangulation.find_simplex(query_xy) >= 0) & (boundary_distance > duplicate_tolerance_m)
-    values = np.where(inside, 0.0, boundary_values)
+    # Only queries near the boundary or outside need it: the others are inside by any measure.
+    scale_m = float(np.max(np.abs(xy)))
+    near = np.flatnonzero(_inner_distance(triangulation, query_xy) <= duplicate_tolerance_m + 1e-9 * scale_m)
+    inside = np.ones(len(query_xy), dtype=bool)
+    values = np.zeros(len(query_xy))
+    if len(near):
+        boundary_values, boundary_distance = _hull_boundary_interpolation(triangulation, z, query_xy[near])
+        # A query within 1e-9 of the hull is on it for the rule; farther out it is outside.
+        inside[near] = (_inner_distance(triangulation, query_xy[near]) > 0.0) & (
+            boundary_distance > duplicate_tolerance_m
+        )
+        values[near] = np.where(inside[near], 0.0, boundary_values)
     inside_indices = np.flatnonzero(inside)
     if len(inside_indices):
         values[inside_indices] = _TriangulationGeometry(triangulation).interpolate(
@@ -146,7 +157,12 @@ def merge_duplicates(
         ri, rj = root(int(i)), root(int(j))
         if ri != rj:
             parent[max(ri, rj)] = min(ri, rj)
-    roots = np.array([root(i) for i in range(len(xy))])
+    roots = parent.copy()
+    while True:  # every site's root, by pointer jumping
+        jumped = parent[roots]
+        if np.array_equal(jumped, roots):
+            break
+        roots = jumped
     keep, inverse = np.unique(roots, return_inverse=True)
     z_sum = np.bincount(inverse, weights=z)
     counts = np.bincount(inverse)
@@ -219,8 +235,10 @@ class IncrementalNaturalNeighbour:
             The indices of the queries recomputed.
         """
         xy = np.asarray(xy, dtype=float).reshape(2)
-        distance, nearest = cKDTree(self._xy).query(xy)
-        if distance <= DUPLICATE_TOLERANCE_M:
+        dx, dy = self._xy[:, 0] - xy[0], self._xy[:, 1] - xy[1]
+        squared = dx * dx + dy * dy
+        nearest = int(np.argmin(squared))
+        if np.sqrt(squared[nearest]) <= DUPLICATE_TOLERANCE_M:
             # A repeated site: the merged value is the mean, as in natural_neighbour.
             self._z_sum[nearest] += z
             self._count[nearest] += 1
@@ -235,8 +253,8 @@ class IncrementalNaturalNeighbour:
         self._count = np.append(self._count, 1.0)
         self._triangulate()
         new_keys = self._triangle_keys
-        destroyed = ~np.isin(old_keys, new_keys)
-        created = ~np.isin(new_keys, old_keys)
+        destroyed = ~_contained(old_keys, new_keys)
+        created = ~_contained(new_keys, old_keys)
         centres = np.vstack([old_centres[destroyed], self._geometry.centres[created]])
         radii = np.concatenate([old_radii[destroyed], self._geometry.radii[created]])
         affected = self._queries_in_circles(centres, radii)
@@ -272,10 +290,12 @@ class IncrementalNaturalNeighbour:
     def _triangulate(self) -> None:
         self._triangulation = Delaunay(self._xy)
         self._geometry = _TriangulationGeometry(self._triangulation)
-        simplices = np.sort(self._triangulation.simplices, axis=1).astype(np.int64)
+        simplices = self._triangulation.simplices.astype(np.int64)
+        smallest, largest = simplices.min(axis=1), simplices.max(axis=1)
+        middle = simplices.sum(axis=1) - smallest - largest
         # Site indices only grow, so a fixed base keeps keys comparable across insertions.
         base = np.int64(1 << 20)
-        self._triangle_keys = (simplices[:, 0] * base + simplices[:, 1]) * base + simplices[:, 2]
+        self._triangle_keys = (smallest * base + middle) * base + largest
 
     def _queries_in_circles(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
         if len(centres) == 0:
@@ -283,12 +303,19 @@ class IncrementalNaturalNeighbour:
         hits = self._query_tree.query_ball_point(centres, radii * (1.0 + 1e-9) + 1e-12, return_sorted=False)
         if len(hits) == 0:
             return np.zeros(0, dtype=np.int64)
-        return np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]))
+        return np.unique(np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64))
 
     def _recompute(self, affected: np.ndarray) -> None:
         if len(affected):
             z = self._z_sum / self._count
             self._values[affected] = self._geometry.interpolate(z, self.query_xy[affected], DUPLICATE_TOLERANCE_M)
+
+
+def _contained(keys: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """Whether each of ``keys`` is one of ``other`` (both 1-d integer arrays)."""
+    ordered = np.sort(other)
+    position = np.minimum(np.searchsorted(ordered, keys), len(ordered) - 1)
+    return ordered[position] == keys
 
 
 class _TriangulationGeometry:
@@ -309,30 +336,85 @@ class _TriangulationGeometry:
         self.centres = _circumcentres(points[simplices[:, 0]], points[simplices[:, 1]], points[simplices[:, 2]])
         self.radii = np.linalg.norm(points[simplices[:, 0]] - self.centres, axis=1)
         self._centre_power = (self.centres**2).sum(axis=1) - self.radii**2
-        self._site_tree: cKDTree | None = None
 
-    def cavity_pairs(self, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def _nearest_site(self, query_xy: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Whether each query lies within ``tolerance_m`` of a site, and that site's index, per query.
+
+        The distance is ``cKDTree.query``'s, ``sqrt(dx^2 + dy^2)``.
+        """
+        low, high = query_xy.min(axis=0) - 2.0 * tolerance_m, query_xy.max(axis=0) + 2.0 * tolerance_m
+        candidates = np.flatnonzero(np.all((self.points >= low) & (self.points <= high), axis=1))
+        if len(query_xy) * len(candidates) > 200_000:
+            # The sites within twice the tolerance of each query, from buckets; then the test itself.
+            query, site = _points_in_circles(self.points, query_xy, np.full(len(query_xy), 2.0 * tolerance_m))
+            dx, dy = self.points[site, 0] - query_xy[query, 0], self.points[site, 1] - query_xy[query, 1]
+            distance = np.sqrt(dx * dx + dy * dy)
+            close = np.flatnonzero(distance <= tolerance_m)
+            close = close[np.argsort(-distance[close], kind="stable")]  # the nearest is written last
+            on_site = np.zeros(len(query_xy), dtype=bool)
+            nearest = np.zeros(len(query_xy), dtype=np.int64)
+            on_site[query[close]] = True
+            nearest[query[close]] = site[close]
+            return on_site, nearest
+        if len(candidates) == 0:
+            return np.zeros(len(query_xy), dtype=bool), np.zeros(len(query_xy), dtype=np.int64)
+        # Few enough for every pair (the sites near the queries only): cheaper than a tree.
+        sites = self.points[candidates]
+        dx = sites[:, :1] - query_xy[:, 0]
+        dy = sites[:, 1:] - query_xy[:, 1]
+        squared = dx * dx + dy * dy
+        nearest = np.argmin(squared, axis=0)
+        return np.sqrt(squared[nearest, np.arange(len(query_xy))]) <= tolerance_m, candidates[nearest]
+
+    def cavity_pairs(self, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, Callable[[np.ndarray], np.ndarray]]:
         """All (query index, triangle index) with the query inside the triangle's circumcircle.
 
-        Also returns the dense (n_queries, n_triangles) in-circle mask when it was built (small
-        problems), else None.
+        Pairs come query by query, each query's triangles in increasing order.
+
+        Args:
+            query_xy: the queries (m, 2).
+
+        Returns:
+            The query and triangle indices of the pairs, and the in-circle test of other triangles
+            for the pairs' queries: given triangle indices (pairs, k) (-1: none), whether each
+            pair's query lies in their circles, by the same test.
         """
         n_triangles = len(self.simplices)
         if len(query_xy) * n_triangles <= 4_000_000:
+            # Only the circles that reach the queries' bounding box can hold one; the others are
+            # left out with a margin far above rounding, so the mask is that of every triangle.
+            low, high = query_xy.min(axis=0), query_xy.max(axis=0)
+            scale = float(np.max(np.abs(np.concatenate([low, high]))))
+            gap = np.maximum(np.maximum(low - self.centres, self.centres - high), 0.0)
+            reach = self.radii + 1e-6 * (scale + np.abs(self.centres).max(axis=1) + self.radii)
+            near = np.flatnonzero((gap**2).sum(axis=1) <= reach**2)
+            centres = self.centres[near]
             # |q - c|^2 < r^2 expanded; written out rather than as a matrix product, because a
             # (m, 2) x (2, t) product gains nothing from BLAS threads and suffers from them.
-            cross_term = query_xy[:, :1] * self.centres[None, :, 0] + query_xy[:, 1:] * self.centres[None, :, 1]
-            power = (query_xy**2).sum(axis=1)[:, None] - 2.0 * cross_term + self._centre_power[None, :]
-            inside = power < 0.0
-            query_index, triangle_index = np.nonzero(inside)
-            return query_index, triangle_index, inside
-        hits = cKDTree(query_xy).query_ball_point(self.centres, self.radii, return_sorted=False)
-        lengths = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
-        query_index = (
-            np.concatenate([np.asarray(h, dtype=np.int64) for h in hits]) if lengths.sum() else np.zeros(0, int)
-        )
-        triangle_index = np.repeat(np.arange(n_triangles), lengths)
-        return query_index, triangle_index, None
+            cross_term = query_xy[:, :1] * centres[None, :, 0] + query_xy[:, 1:] * centres[None, :, 1]
+            power = (query_xy**2).sum(axis=1)[:, None] - 2.0 * cross_term + self._centre_power[near][None, :]
+            # One more column, all False, for the triangles left out (and for "no triangle").
+            inside = np.zeros((len(query_xy), len(near) + 1), dtype=bool)
+            inside[:, :-1] = power < 0.0
+            column_of_triangle = np.full(n_triangles + 1, len(near))
+            column_of_triangle[near] = np.arange(len(near))
+            query_index, column = np.nonzero(inside)
+
+            def in_circle(triangle: np.ndarray) -> np.ndarray:
+                return inside[query_index[:, None], column_of_triangle[triangle]]
+
+            return query_index, near[column], in_circle
+        triangle_index, query_index = _points_in_circles(query_xy, self.centres, self.radii)
+        query_xy_pairs = query_xy[query_index]
+
+        def in_circle_sparse(triangle: np.ndarray) -> np.ndarray:
+            # The test of :func:`_points_in_circles` itself, on the other triangle's circle.
+            other = np.maximum(triangle, 0)
+            dx = query_xy_pairs[:, :1] - self.centres[other, 0]
+            dy = query_xy_pairs[:, 1:] - self.centres[other, 1]
+            return (triangle >= 0) & (dx * dx + dy * dy <= self.radii[other] * self.radii[other])
+
+        return query_index, triangle_index, in_circle_sparse
 
     def interpolate(self, z: np.ndarray, query_xy: np.ndarray, duplicate_tolerance_m: float) -> np.ndarray:
         """Exact Sibson values at queries strictly inside the hull.
@@ -346,57 +428,75 @@ class _TriangulationGeometry:
             The values, (k,).
         """
         values = np.empty(len(query_xy))
-        if self._site_tree is None:
-            self._site_tree = cKDTree(self.points)
-        distance, nearest = self._site_tree.query(query_xy)
-        on_site = distance <= duplicate_tolerance_m
+        on_site, nearest = self._nearest_site(query_xy, duplicate_tolerance_m)
         values[on_site] = z[nearest[on_site]]
         off_site = np.flatnonzero(~on_site)
         if len(off_site) == 0:
             return values
         queries = query_xy[off_site]
-        query_index, triangle_index, inside = self.cavity_pairs(queries)
-        n_triangles = len(self.simplices)
-        if inside is None:
-            pair_keys_sorted = np.sort(query_index * n_triangles + triangle_index)
-
-        def in_cavity(neighbour: np.ndarray) -> np.ndarray:
-            """Whether the neighbour across an edge (-1: none) is in the same query's cavity."""
-            if inside is not None:
-                return (neighbour >= 0) & inside[query_index, np.maximum(neighbour, 0)]
-            keys = query_index * n_triangles + neighbour
-            position = np.minimum(np.searchsorted(pair_keys_sorted, keys), len(pair_keys_sorted) - 1)
-            return (neighbour >= 0) & (pair_keys_sorted[position] == keys)
-
+        # in_cavity(neighbour): whether the neighbour across an edge (-1: none) is in the same query's cavity.
+        query_index, triangle_index, in_cavity = self.cavity_pairs(queries)
         q = queries[query_index]
         vertices = self.simplices[triangle_index]
         neighbours = self.neighbours[triangle_index]
         corners = self.points[vertices]  # (pairs, 3, 2)
-        # X on each edge k (opposite vertex k); symmetric in the edge's end points, so once per edge.
-        edge_points = np.empty_like(corners)
-        for k in range(3):
-            a, w = corners[:, (k + 1) % 3], corners[:, (k + 2) % 3]
-            edge_points[:, k] = _edge_point(q, a, w, ~in_cavity(neighbours[:, k]))
-        stolen_area = np.empty((len(q), 3))
+        # X on each edge k (opposite vertex k), on the bisector of its end points a and w: the
+        # circumcentre of (q, a, w) where the edge bounds the cavity, else the edge's midpoint.
+        a, w = corners[:, [1, 2, 0]], corners[:, [2, 0, 1]]
+        edge_points = 0.5 * (a + w)
+        pair, edge = np.nonzero(~in_cavity(neighbours))
+        if len(pair):
+            edge_points[pair, edge] = _circumcentres(q[pair], a[pair, edge], w[pair, edge])
+        # At vertex i, edge (i, i+1) lies opposite vertex i + 2 and edge (i, i+2) opposite i + 1.
+        midpoint_qa = 0.5 * (q[:, None, :] + corners)
         centre = self.centres[triangle_index]
-        for i in range(3):
-            # At vertex i, edge (i, i+1) lies opposite vertex i + 2 and edge (i, i+2) opposite i + 1.
-            midpoint_qa = 0.5 * (q + corners[:, i])
-            stolen_area[:, i] = 0.5 * _cross(
-                centre - midpoint_qa, edge_points[:, (i + 1) % 3] - edge_points[:, (i + 2) % 3]
-            )
+        stolen_area = 0.5 * _cross(
+            centre[:, None, :] - midpoint_qa, edge_points[:, [1, 2, 0]] - edge_points[:, [2, 0, 1]]
+        )
         numerator = np.bincount(query_index, weights=(stolen_area * z[vertices]).sum(axis=1), minlength=len(queries))
         denominator = np.bincount(query_index, weights=stolen_area.sum(axis=1), minlength=len(queries))
         values[off_site] = numerator / denominator
         return values
 
 
-def _edge_point(q: np.ndarray, a: np.ndarray, w: np.ndarray, on_cavity_boundary: np.ndarray) -> np.ndarray:
-    """X on the bisector of (a, w): circumcentre of (q, a, w) on cavity-boundary edges, else the midpoint."""
-    point = 0.5 * (a + w)
-    if np.any(on_cavity_boundary):
-        point[on_cavity_boundary] = _circumcentres(q[on_cavity_boundary], a[on_cavity_boundary], w[on_cavity_boundary])
-    return point
+def _points_in_circles(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every (circle, point) with the point in the closed circle, circle by circle in order.
+
+    A point is in when ``(x - cx)^2 + (y - cy)^2 <= r * r``, the test a ``cKDTree`` ball query
+    makes. Candidates come from a grid of buckets about one median radius wide.
+    """
+    n_points = len(points)
+    if n_points == 0 or len(centres) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    low = points.min(axis=0)
+    extent = np.maximum(points.max(axis=0) - low, 1e-300)
+    # Buckets about a median radius wide, at most about as many as points.
+    cell = max(float(np.median(radii)), float(np.sqrt(extent[0] * extent[1] / n_points)), float(extent.max()) / 1024.0)
+    shape = np.minimum(np.floor(extent / cell).astype(np.int64) + 1, 1024)
+    bucket_xy = np.minimum(((points - low) / cell).astype(np.int64), shape - 1)
+    bucket = bucket_xy[:, 0] * shape[1] + bucket_xy[:, 1]
+    order = np.argsort(bucket, kind="stable")
+    starts = np.searchsorted(bucket[order], np.arange(shape[0] * shape[1] + 1))
+    # The buckets each circle's bounding box overlaps, clipped to the grid.
+    first = np.clip(np.floor((centres - radii[:, None] - low) / cell).astype(np.int64), 0, shape - 1)
+    last = np.clip(np.floor((centres + radii[:, None] - low) / cell).astype(np.int64), 0, shape - 1)
+    span = last - first + 1
+    outside = np.any((centres + radii[:, None] < low) | (centres - radii[:, None] > low + extent), axis=1)
+    count = np.where(outside, 0, span[:, 0] * span[:, 1])
+    circle = np.repeat(np.arange(len(centres)), count)
+    local = np.arange(len(circle)) - np.repeat(np.cumsum(count) - count, count)
+    column = span[circle, 1]
+    cell_index = (first[circle, 0] + local // column) * shape[1] + first[circle, 1] + local % column
+    # Then the points of each of those buckets.
+    size = starts[cell_index + 1] - starts[cell_index]
+    pair_circle = np.repeat(circle, size)
+    offset = np.repeat(starts[cell_index] - (np.cumsum(size) - size), size)
+    position = np.arange(len(pair_circle)) + offset
+    pair_point = order[position]
+    dx = points[pair_point, 0] - centres[pair_circle, 0]
+    dy = points[pair_point, 1] - centres[pair_circle, 1]
+    hit = dx * dx + dy * dy <= radii[pair_circle] * radii[pair_circle]
+    return pair_circle[hit], pair_point[hit]
 
 
 def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -412,6 +512,23 @@ def _circumcentres(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     offset_x = (ac[:, 1] * ab2 - ab[:, 1] * ac2) / denominator
     offset_y = (ab[:, 0] * ac2 - ac[:, 0] * ab2) / denominator
     return a + np.column_stack([offset_x, offset_y])
+
+
+def _inner_distance(triangulation: Delaunay, query_xy: np.ndarray) -> np.ndarray:
+    """Signed distance (m,) of queries to the hull's boundary lines: positive inside, negative outside.
+
+    Inside a convex hull, the distance to its boundary is the smallest distance to its edges' lines.
+    """
+    edges = triangulation.convex_hull
+    start, end = triangulation.points[edges[:, 0]], triangulation.points[edges[:, 1]]
+    normal = np.column_stack([start[:, 1] - end[:, 1], end[:, 0] - start[:, 0]])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    centre = triangulation.points.mean(axis=0)
+    normal *= np.where(((centre - start) * normal).sum(axis=1) < 0.0, -1.0, 1.0)[:, None]
+    offset = (start * normal).sum(axis=1)
+    # One row per edge, so that the minimum runs over rows.
+    distance = normal[:, :1] * query_xy[:, 0] + normal[:, 1:] * query_xy[:, 1] - offset[:, None]
+    return distance.min(axis=0)
 
 
 def _hull_boundary_interpolation(

@@ -95,8 +95,8 @@ class ContactPoint:
     """
 
     body: str
-    position_on_finger_m: np.ndarray
-    position_on_body_m: np.ndarray
+    position_on_finger_m: tuple[float, float, float]
+    position_on_body_m: tuple[float, float, float]
     distance_m: float
 
 
@@ -132,6 +132,11 @@ class Simulation:
         self._finger_mesh: tuple | None = None
         self._client: bullet_client.BulletClient | None = None
         self._meshes_loaded = 0
+        # Bounding boxes [m], (low, high): the object's in the world, the finger's in its frame,
+        # and where the finger is; they let a query skip a body that is surely out of reach.
+        self._object_box_m: tuple[np.ndarray, np.ndarray] | None = None
+        self._finger_box_m = (np.zeros(3), np.zeros(3))
+        self._finger_position_m = np.zeros(3)
         _prepare_mesh_dirs_once()
         self._connect()
 
@@ -220,6 +225,8 @@ class Simulation:
             path.unlink()  # pybullet has read it (with no file cache, it never reads it again)
         # Bullet pads shapes by a 1 mm margin by default; contacts must lie on the true surface.
         client.changeDynamics(self._bodies[OBJECT_NAME], -1, collisionMargin=0.0)
+        vertices = np.asarray(vertices_m, dtype=float)
+        self._object_box_m = (vertices.min(axis=0), vertices.max(axis=0))
 
     def set_finger(
         self, hull_vertices_m: np.ndarray, hull_faces: np.ndarray, rgba: Sequence[float] = (0.25, 0.25, 0.3, 1.0)
@@ -239,31 +246,46 @@ class Simulation:
             pybullet.GEOM_MESH, vertices=vertices, indices=np.asarray(hull_faces).ravel().tolist(), rgbaColor=list(rgba)
         )
         self._bodies["finger"] = client.createMultiBody(0.0, collision, visual, basePosition=[0.0, 0.0, 1.0])
+        hull = np.asarray(hull_vertices_m, dtype=float)
+        self._finger_box_m = (hull.min(axis=0), hull.max(axis=0))
+        self._finger_position_m = np.array([0.0, 0.0, 1.0])
         client.changeDynamics(self._bodies["finger"], -1, collisionMargin=0.0)
 
     def place_finger(self, position_m: np.ndarray) -> None:
         """Put the fingertip frame's origin at ``position_m`` (3,) [m], upright."""
-        self._connected().resetBasePositionAndOrientation(
-            self._bodies["finger"], list(map(float, position_m)), [0, 0, 0, 1]
+        position = list(map(float, position_m))
+        pybullet.resetBasePositionAndOrientation(
+            self._bodies["finger"], position, [0, 0, 0, 1], physicsClientId=self.client_id
         )
+        self._finger_position_m = np.array(position)
+
+    def _bodies_in_reach(self, max_distance_m: float) -> list[tuple[str, int]]:
+        """The object and the table, each unless it is surely farther than ``max_distance_m`` from the finger.
+
+        Surely: by a tenth of a millimetre, between bounding boxes, so that pybullet would find
+        no pair within ``max_distance_m`` either; skipping it saves its query.
+        """
+        reach_m = max_distance_m + 1e-4
+        low_m = self._finger_position_m + self._finger_box_m[0]
+        high_m = self._finger_position_m + self._finger_box_m[1]
+        bodies = []
+        if OBJECT_NAME in self._bodies and self._object_box_m is not None:
+            object_low_m, object_high_m = self._object_box_m
+            if np.all(low_m <= object_high_m + reach_m) and np.all(object_low_m <= high_m + reach_m):
+                bodies.append((OBJECT_NAME, self._bodies[OBJECT_NAME]))
+        if low_m[2] <= reach_m:  # the table's top is the plane z = 0, under the finger
+            bodies.append((TABLE_NAME, self._bodies[TABLE_NAME]))
+        return bodies
 
     def closest_points(self, max_distance_m: float) -> list[ContactPoint]:
         """Closest-point pairs between the fingertip and the object and table within ``max_distance_m``."""
-        client = self._connected()
+        client_id = self.client_id
         finger = self._bodies["finger"]
         points: list[ContactPoint] = []
-        for name in (OBJECT_NAME, TABLE_NAME):
-            body = self._bodies.get(name)
-            if body is None:
-                continue
-            for row in client.getClosestPoints(finger, body, max_distance_m):
+        for name, body in self._bodies_in_reach(max_distance_m):
+            for row in pybullet.getClosestPoints(finger, body, max_distance_m, physicsClientId=client_id):
                 points.append(
-                    ContactPoint(
-                        body=name,
-                        position_on_finger_m=np.array(row[5]),
-                        position_on_body_m=np.array(row[6]),
-                        distance_m=float(row[8]),
-                    )
+                    ContactPoint(body=name, position_on_finger_m=row[5], position_on_body_m=row[6], distance_m=row[8])
                 )
         return points
 
@@ -272,15 +294,13 @@ class Simulation:
 
         Returns ``(max_distance_m, None)`` when nothing is closer than ``max_distance_m``.
         """
-        client = self._connected()
+        client_id = self.client_id
         finger = self._bodies["finger"]
         smallest, where = max_distance_m, None
-        for name in (OBJECT_NAME, TABLE_NAME):
-            body = self._bodies.get(name)
-            if body is not None:
-                for row in client.getClosestPoints(finger, body, max_distance_m):
-                    if row[8] < smallest:
-                        smallest, where = row[8], row[5]
+        for _, body in self._bodies_in_reach(max_distance_m):
+            for row in pybullet.getClosestPoints(finger, body, max_distance_m, physicsClientId=client_id):
+                if row[8] < smallest:
+                    smallest, where = row[8], row[5]
         return smallest, None if where is None else np.array(where)
 
     def surface_heights(self, xy_m: np.ndarray, z_from_m: float) -> np.ndarray:

@@ -93,6 +93,9 @@ def test_cache_key_follows_the_finger_the_spacing_and_the_version(monkeypatch):
     assert key != _key(mesh.cache_key(), other, 0.0025)
     assert key != _key(mesh.cache_key(), finger, 0.005)
     assert key != _key("another object", finger, 0.0025)
+    # The per-tap scans keep the key they had before scan methods existed; the height field has its own.
+    assert key == gt.cache_key(mesh.cache_key(), finger.config, finger.workspace, 0.0025, "surface", "taps")
+    assert key != gt.cache_key(mesh.cache_key(), finger.config, finger.workspace, 0.0025, "surface", "height_field")
     # A version bump must hide every file stored before it (version 3 retired the mesh-clash scans).
     monkeypatch.setattr(gt, "GROUND_TRUTH_VERSION", gt.GROUND_TRUTH_VERSION - 1)
     assert key != _key(mesh.cache_key(), finger, 0.0025)
@@ -352,6 +355,7 @@ def test_the_scan_is_reported_the_way_the_episode_is(scene):
 SCAN_CASES = [
     ("block", {}),
     ("random", {"random_pose": True, "pose_offset_m": 0.005, "contact_report": "fingertip"}),
+    ("random-test", {"scan_method": "height_field"}),
 ]
 
 
@@ -391,9 +395,26 @@ def test_scan_object_spec_builds_no_simulation_when_the_scan_is_cached(tmp_path,
         ({"workspace": (0.13, 0.1, 0.06)}, TypeError, "workspace must be a tactile_env.Workspace"),
         ({"fit_mesh": False}, ValueError, "mesh files only"),
         ({"seed": -1}, ValueError, "seed"),
+        ({"scan_method": "rays"}, ValueError, "scan_method must be one of"),
     ],
 )
 def test_scan_object_spec_refuses_what_the_env_refuses(monkeypatch, kwargs, error, match):
     monkeypatch.setattr(gt.Simulation, "for_workspace", _no_simulation)
     with pytest.raises(error, match=match):
         gt.scan_object_spec("random", **kwargs)
+
+
+def test_a_height_field_scan_needs_the_mesh_and_builds_no_simulation(scene, tmp_path, monkeypatch):
+    finger, mesh = scene
+    with pytest.raises(ValueError, match="pass mesh="):
+        gt.ground_truth(finger, mesh.cache_key(), REAL_SPACING_M, cache_dir=tmp_path, scan_method="height_field")
+    truth = gt.ground_truth(
+        finger, mesh.cache_key(), REAL_SPACING_M, cache_dir=tmp_path, scan_method="height_field", mesh=mesh
+    )
+    taps = gt.ground_truth(finger, mesh.cache_key(), REAL_SPACING_M, cache_dir=tmp_path)
+    assert len(list(tmp_path.glob("ground_truth_*.npz"))) == 2  # two methods, two files
+    assert np.abs(truth.grid_contacts_m - taps.grid_contacts_m).max() < 0.01  # the same block, scanned twice
+    monkeypatch.setenv("TACTILE_ENV_CACHE_DIR", str(tmp_path / "fresh"))
+    monkeypatch.setattr(gt.Simulation, "for_workspace", _no_simulation)
+    fresh = gt.scan_object_spec("block", ground_truth_spacing_m=REAL_SPACING_M, scan_method="height_field")
+    _assert_same(fresh, truth)
