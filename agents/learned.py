@@ -41,7 +41,7 @@ PPO_POLICY = Path(__file__).resolve().parent / "policies" / "ppo_tactile.pt"
 DISTILLED_POLICY = Path(__file__).resolve().parent / "policies" / "distilled_explorer.pt"
 
 #: The explorer shipped with the package (``learned`` without a path), a file that runs no code when loaded.
-SHIPPED_POLICY = PPO_POLICY
+SHIPPED_POLICY = DISTILLED_POLICY
 
 #: What ``path`` may end with: a weights-only file (either file of the pair) or an SB3 zip.
 POLICY_SUFFIXES = (".pt", ".json", ".zip")

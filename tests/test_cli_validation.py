@@ -71,13 +71,20 @@ def test_a_mistake_in_the_benchmark_plan_stops_it_before_any_run(
     assert not (tmp_path / "out").exists()  # no runs folder, no results
 
 
-def test_the_shipped_policy_is_refused_for_another_budget_before_any_run(tmp_path: Path, capsys, no_runs) -> None:
+def test_a_policy_trained_for_one_budget_is_refused_for_another_before_any_run(tmp_path: Path, capsys, no_runs) -> None:
     pytest.importorskip("stable_baselines3")  # the train extra loads the policy
-    message = _usage_error(_benchmark(tmp_path, "--agents", "random,learned", "--contacts", "30"), capsys)
-    assert "--agents: learned (with --contacts 30)" in message and "max_contacts=150" in message
+    ppo = "learned:agents/policies/ppo_tactile.pt"  # an SB3 policy: its observation fixes max_contacts=150
+    message = _usage_error(_benchmark(tmp_path, "--agents", f"random,{ppo}", "--contacts", "30"), capsys)
+    assert f"--agents: {ppo} (with --contacts 30)" in message and "max_contacts=150" in message
     assert not (tmp_path / "out").exists()
-    message = _usage_error(["run", "--agent", "learned", "--contacts", "30"], capsys)
-    assert "--agent: learned (with --contacts 30)" in message and "max_contacts=150" in message
+    message = _usage_error(["run", "--agent", ppo, "--contacts", "30"], capsys)
+    assert f"--agent: {ppo} (with --contacts 30)" in message and "max_contacts=150" in message
+
+
+def test_the_shipped_explorer_passes_the_checks_for_any_budget() -> None:
+    # The distilled explorer reads maps and the budget used, not a max_contacts-long table.
+    pytest.importorskip("torch")
+    cli.check_plan(["arch"], ["learned"], 30, {})
 
 
 def test_a_plan_that_is_right_passes_the_checks(tmp_path: Path) -> None:
@@ -86,8 +93,8 @@ def test_a_plan_that_is_right_passes_the_checks(tmp_path: Path) -> None:
     cli.check_plan(["random-test"], ["grid"], 5, {"random_pose": True}, objects_option="--object")
 
 
-def test_the_shipped_policy_passes_the_checks_for_its_budget() -> None:
-    pytest.importorskip("stable_baselines3")
+def test_the_shipped_explorer_passes_the_checks_for_its_training_budget() -> None:
+    pytest.importorskip("torch")
     cli.check_plan(["arch"], ["learned"], 150, {})
 
 

@@ -23,7 +23,14 @@ import pytest
 from stable_baselines3 import PPO
 
 import train.features
-from agents.learned import SHIPPED_POLICY, LearnedAgent, UntrustedFileWarning, policy_files
+from agents.learned import (
+    DISTILLED_POLICY,
+    PPO_POLICY,
+    SHIPPED_POLICY,
+    LearnedAgent,
+    UntrustedFileWarning,
+    policy_files,
+)
 from agents.policy_paths import run_config_files
 from agents.sb3_classes import FEATURE_EXTRACTORS
 from agents.tactile_extractor import TactileExtractor
@@ -31,7 +38,7 @@ from tactile_env.workspace import Workspace
 from train.config import EXTRACTOR_CLASS_PATHS
 
 REPO = Path(__file__).resolve().parent.parent
-SHIPPED_ZIP = SHIPPED_POLICY.with_suffix(".zip")
+SHIPPED_ZIP = PPO_POLICY.with_suffix(".zip")  # the PPO baseline's SB3 zip, the record of its run
 
 #: The shipped policy's actions for :func:`_fixed_observations`, computed with the code before the
 #: extractor, the algorithm table and the policy files moved to agents/ (issue 11).
@@ -70,7 +77,7 @@ def _no_warnings() -> Iterator[None]:
         yield
 
 
-@pytest.mark.parametrize("path", [SHIPPED_POLICY, SHIPPED_ZIP], ids=["weights-only", "sb3-zip"])
+@pytest.mark.parametrize("path", [PPO_POLICY, SHIPPED_ZIP], ids=["weights-only", "sb3-zip"])
 @pytest.mark.parametrize(
     ("deterministic", "expected"), [(True, SHIPPED_MEAN_ACTIONS), (False, SHIPPED_SAMPLED_ACTIONS_SEED_7)]
 )
@@ -132,7 +139,7 @@ def test_a_model_saved_with_the_old_class_path_still_loads(tmp_path, monkeypatch
 def test_policy_files_are_the_files_the_learned_agent_reads(tmp_path):
     shipped = [SHIPPED_POLICY, SHIPPED_POLICY.with_suffix(".json")]
     assert policy_files(None) == shipped and all(path.is_file() for path in shipped)
-    assert LearnedAgent(Workspace()).path == SHIPPED_POLICY
+    assert LearnedAgent(Workspace()).path == SHIPPED_POLICY == DISTILLED_POLICY  # the best learned explorer
     assert SHIPPED_POLICY.parent == REPO / "agents" / "policies"
     for given in ("runs/a/policy.pt", "runs/a/policy.json", Path("runs/a/policy.pt")):
         assert policy_files(given) == [Path("runs/a/policy.pt"), Path("runs/a/policy.json")]

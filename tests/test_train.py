@@ -25,7 +25,7 @@ from stable_baselines3.common.torch_layers import CombinedExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import tactile_env
-from agents.learned import SHIPPED_POLICY, LearnedAgent, UntrustedFileWarning
+from agents.learned import PPO_POLICY, LearnedAgent, UntrustedFileWarning
 from agents.policy_file import load_policy
 from agents.tactile_extractor import TactileExtractor
 from tests.zoo_runs import run_rl_zoo3
@@ -40,7 +40,7 @@ from train.plot import main as plot_main
 from train.run import read_config, train
 
 REPO = Path(__file__).resolve().parent.parent
-SHIPPED_ZIP = SHIPPED_POLICY.with_suffix(".zip")
+SHIPPED_ZIP = PPO_POLICY.with_suffix(".zip")
 MAX_CONTACTS = 10
 TINY_HYPERPARAMS = {
     "policy": "MultiInputPolicy",
@@ -136,7 +136,7 @@ def test_the_shipped_policy_kwargs_strings_read_as_before():
             "features_extractor_class": TactileExtractor,
             "net_arch": [64, 64],
         },
-        SHIPPED_POLICY.with_suffix(".yml"): ppo,  # the run's record: the extractor's path before it moved
+        PPO_POLICY.with_suffix(".yml"): ppo,  # the run's record: the extractor's path before it moved
     }
     for path, kwargs in expected.items():
         content = yaml.safe_load(path.read_text())
@@ -483,19 +483,18 @@ def test_non_finite_or_misshapen_weights_are_refused(run_dir, tmp_path):
         load_policy(path.with_suffix(".json"))
 
 
-def test_the_shipped_policy_is_the_weights_only_file_and_decides_as_its_zip():
+def test_the_ppo_baseline_is_the_weights_only_file_and_decides_as_its_zip():
     env = gym.make("TactileExplore-v0", object="arch", max_contacts=150)
-    agent = LearnedAgent(env)
-    assert Path(agent.path) == SHIPPED_POLICY and SHIPPED_POLICY.suffix == ".pt"
-    assert SHIPPED_POLICY.stat().st_size <= 5 * 2**20
+    agent = LearnedAgent(env, path=PPO_POLICY)
+    assert PPO_POLICY.suffix == ".pt" and PPO_POLICY.stat().st_size <= 5 * 2**20
     obs, _ = env.reset(seed=0)
     action, _ = agent.predict(obs)
     assert agent.algo_ == "ppo" and env.action_space.contains(action)
     env.close()
-    assert load_policy(SHIPPED_POLICY).spec["num_timesteps"] == 70_512
+    assert load_policy(PPO_POLICY).spec["num_timesteps"] == 70_512
     for deterministic in (True, False):
         np.testing.assert_array_equal(
-            _episode_actions(SHIPPED_POLICY, deterministic=deterministic, max_contacts=150, steps=8),
+            _episode_actions(PPO_POLICY, deterministic=deterministic, max_contacts=150, steps=8),
             _episode_actions(SHIPPED_ZIP, deterministic=deterministic, max_contacts=150, steps=8),
         )
 
