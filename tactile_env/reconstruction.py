@@ -436,23 +436,26 @@ class _TriangulationGeometry:
         queries = query_xy[off_site]
         # in_cavity(neighbour): whether the neighbour across an edge (-1: none) is in the same query's cavity.
         query_index, triangle_index, in_cavity = self.cavity_pairs(queries)
-        q = queries[query_index]
+        # x and y apart, as (pairs, 3) arrays: column k is vertex k, or the edge opposite it.
+        qx, qy = queries[query_index, :1], queries[query_index, 1:]
         vertices = self.simplices[triangle_index]
-        neighbours = self.neighbours[triangle_index]
-        corners = self.points[vertices]  # (pairs, 3, 2)
+        corner_x, corner_y = self.points[vertices, 0], self.points[vertices, 1]
         # X on each edge k (opposite vertex k), on the bisector of its end points a and w: the
         # circumcentre of (q, a, w) where the edge bounds the cavity, else the edge's midpoint.
-        a, w = corners[:, [1, 2, 0]], corners[:, [2, 0, 1]]
-        edge_points = 0.5 * (a + w)
-        pair, edge = np.nonzero(~in_cavity(neighbours))
-        if len(pair):
-            edge_points[pair, edge] = _circumcentres(q[pair], a[pair, edge], w[pair, edge])
+        ax, ay = corner_x[:, [1, 2, 0]], corner_y[:, [1, 2, 0]]
+        wx, wy = corner_x[:, [2, 0, 1]], corner_y[:, [2, 0, 1]]
+        boundary = ~in_cavity(self.neighbours[triangle_index])
+        with np.errstate(divide="ignore", invalid="ignore"):  # the circumcentres of interior edges are unused
+            circum_x, circum_y = _circumcentre_xy(qx, qy, ax, ay, wx, wy)
+        edge_x = np.where(boundary, circum_x, 0.5 * (ax + wx))
+        edge_y = np.where(boundary, circum_y, 0.5 * (ay + wy))
         # At vertex i, edge (i, i+1) lies opposite vertex i + 2 and edge (i, i+2) opposite i + 1.
-        midpoint_qa = 0.5 * (q[:, None, :] + corners)
         centre = self.centres[triangle_index]
-        stolen_area = 0.5 * _cross(
-            centre[:, None, :] - midpoint_qa, edge_points[:, [1, 2, 0]] - edge_points[:, [2, 0, 1]]
-        )
+        ux = centre[:, :1] - 0.5 * (qx + corner_x)
+        uy = centre[:, 1:] - 0.5 * (qy + corner_y)
+        vx = edge_x[:, [1, 2, 0]] - edge_x[:, [2, 0, 1]]
+        vy = edge_y[:, [1, 2, 0]] - edge_y[:, [2, 0, 1]]
+        stolen_area = 0.5 * (ux * vy - uy * vx)
         numerator = np.bincount(query_index, weights=(stolen_area * z[vertices]).sum(axis=1), minlength=len(queries))
         denominator = np.bincount(query_index, weights=stolen_area.sum(axis=1), minlength=len(queries))
         values[off_site] = numerator / denominator
@@ -463,40 +466,57 @@ def _points_in_circles(points: np.ndarray, centres: np.ndarray, radii: np.ndarra
     """Every (circle, point) with the point in the closed circle, circle by circle in order.
 
     A point is in when ``(x - cx)^2 + (y - cy)^2 <= r * r``, the test a ``cKDTree`` ball query
-    makes. Candidates come from a grid of buckets about one median radius wide.
+    makes. Candidates come from buckets about one median radius wide (:class:`_Buckets`).
     """
-    n_points = len(points)
-    if n_points == 0 or len(centres) == 0:
+    if len(points) == 0 or len(centres) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    low = points.min(axis=0)
-    extent = np.maximum(points.max(axis=0) - low, 1e-300)
-    # Buckets about a median radius wide, at most about as many as points.
-    cell = max(float(np.median(radii)), float(np.sqrt(extent[0] * extent[1] / n_points)), float(extent.max()) / 1024.0)
-    shape = np.minimum(np.floor(extent / cell).astype(np.int64) + 1, 1024)
-    bucket_xy = np.minimum(((points - low) / cell).astype(np.int64), shape - 1)
-    bucket = bucket_xy[:, 0] * shape[1] + bucket_xy[:, 1]
-    order = np.argsort(bucket, kind="stable")
-    starts = np.searchsorted(bucket[order], np.arange(shape[0] * shape[1] + 1))
-    # The buckets each circle's bounding box overlaps, clipped to the grid.
-    first = np.clip(np.floor((centres - radii[:, None] - low) / cell).astype(np.int64), 0, shape - 1)
-    last = np.clip(np.floor((centres + radii[:, None] - low) / cell).astype(np.int64), 0, shape - 1)
-    span = last - first + 1
-    outside = np.any((centres + radii[:, None] < low) | (centres - radii[:, None] > low + extent), axis=1)
-    count = np.where(outside, 0, span[:, 0] * span[:, 1])
-    circle = np.repeat(np.arange(len(centres)), count)
-    local = np.arange(len(circle)) - np.repeat(np.cumsum(count) - count, count)
-    column = span[circle, 1]
-    cell_index = (first[circle, 0] + local // column) * shape[1] + first[circle, 1] + local % column
-    # Then the points of each of those buckets.
-    size = starts[cell_index + 1] - starts[cell_index]
-    pair_circle = np.repeat(circle, size)
-    offset = np.repeat(starts[cell_index] - (np.cumsum(size) - size), size)
-    position = np.arange(len(pair_circle)) + offset
-    pair_point = order[position]
-    dx = points[pair_point, 0] - centres[pair_circle, 0]
-    dy = points[pair_point, 1] - centres[pair_circle, 1]
-    hit = dx * dx + dy * dy <= radii[pair_circle] * radii[pair_circle]
-    return pair_circle[hit], pair_point[hit]
+    return _Buckets(points, float(np.median(radii))).in_circles(centres, radii)
+
+
+class _Buckets:
+    """Points sorted into square buckets, for the points in many circles at once.
+
+    Args:
+        points: the points (n, 2), n >= 1.
+        cell: the buckets' side, raised where needed so that there are about as many buckets
+            as points or fewer, and at most 1024 along a side.
+    """
+
+    def __init__(self, points: np.ndarray, cell: float) -> None:
+        self.points = points
+        self.low = points.min(axis=0)
+        self.extent = np.maximum(points.max(axis=0) - self.low, 1e-300)
+        self.cell = max(
+            cell, float(np.sqrt(self.extent[0] * self.extent[1] / len(points))), float(self.extent.max()) / 1024.0
+        )
+        self.shape = np.minimum(np.floor(self.extent / self.cell).astype(np.int64) + 1, 1024)
+        bucket_xy = np.minimum(((points - self.low) / self.cell).astype(np.int64), self.shape - 1)
+        bucket = bucket_xy[:, 0] * self.shape[1] + bucket_xy[:, 1]
+        self.order = np.argsort(bucket, kind="stable")
+        self.starts = np.searchsorted(bucket[self.order], np.arange(self.shape[0] * self.shape[1] + 1))
+
+    def in_circles(self, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every (circle, point) with the point in the closed circle, circle by circle in order."""
+        shape, low, cell = self.shape, self.low, self.cell
+        # The buckets each circle's bounding box overlaps, clipped to the grid.
+        first = np.clip(np.floor((centres - radii[:, None] - low) / cell).astype(np.int64), 0, shape - 1)
+        last = np.clip(np.floor((centres + radii[:, None] - low) / cell).astype(np.int64), 0, shape - 1)
+        span = last - first + 1
+        outside = np.any((centres + radii[:, None] < low) | (centres - radii[:, None] > low + self.extent), axis=1)
+        count = np.where(outside, 0, span[:, 0] * span[:, 1])
+        circle = np.repeat(np.arange(len(centres)), count)
+        local = np.arange(len(circle)) - np.repeat(np.cumsum(count) - count, count)
+        column = span[circle, 1]
+        cell_index = (first[circle, 0] + local // column) * shape[1] + first[circle, 1] + local % column
+        # Then the points of each of those buckets.
+        size = self.starts[cell_index + 1] - self.starts[cell_index]
+        pair_circle = np.repeat(circle, size)
+        offset = np.repeat(self.starts[cell_index] - (np.cumsum(size) - size), size)
+        pair_point = self.order[np.arange(len(pair_circle)) + offset]
+        dx = self.points[pair_point, 0] - centres[pair_circle, 0]
+        dy = self.points[pair_point, 1] - centres[pair_circle, 1]
+        hit = dx * dx + dy * dy <= radii[pair_circle] * radii[pair_circle]
+        return pair_circle[hit], pair_point[hit]
 
 
 def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -512,6 +532,17 @@ def _circumcentres(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     offset_x = (ac[:, 1] * ab2 - ab[:, 1] * ac2) / denominator
     offset_y = (ab[:, 0] * ac2 - ac[:, 0] * ab2) / denominator
     return a + np.column_stack([offset_x, offset_y])
+
+
+def _circumcentre_xy(
+    ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray, cx: np.ndarray, cy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Circumcentres (x, y) of triangles (a, b, c) given by coordinate arrays: :func:`_circumcentres` term by term."""
+    abx, aby, acx, acy = bx - ax, by - ay, cx - ax, cy - ay
+    denominator = 2.0 * (abx * acy - aby * acx)
+    ab2 = abx**2 + aby**2
+    ac2 = acx**2 + acy**2
+    return ax + (acy * ab2 - aby * ac2) / denominator, ay + (abx * ac2 - acx * ab2) / denominator
 
 
 def _inner_distance(triangulation: Delaunay, query_xy: np.ndarray) -> np.ndarray:
