@@ -37,7 +37,7 @@ from train.config import EXTRACTOR_CLASS_PATHS, algo_kwargs, read_policy_kwargs_
 from train.envs import ObjectSampler, make_vec_env
 from train.plot import EPISODE_COLUMNS, training_episodes
 from train.plot import main as plot_main
-from train.run import read_config, train
+from train.run import read_config, train, whole_rollouts_notice
 
 REPO = Path(__file__).resolve().parent.parent
 SHIPPED_ZIP = PPO_POLICY.with_suffix(".zip")
@@ -718,3 +718,12 @@ def test_training_episodes_read_monitor_files_with_and_without_unit_keys(tmp_pat
     )
     episodes = training_episodes(tmp_path)
     np.testing.assert_allclose(episodes, [[10, 3.5, 2.5, 6.0], [20, 4.0, 2.0, 6.0]])
+
+
+def test_training_says_when_it_rounds_timesteps_to_whole_rollouts():
+    assert whole_rollouts_notice(256, 256, 2) == (
+        "--timesteps: 256 more steps asked; the algorithm collects whole rollouts of 512 steps "
+        "(256 per env x 2 envs), so it trains 512"
+    )
+    assert whole_rollouts_notice(1024, 256, 2) is None  # already whole rollouts
+    assert whole_rollouts_notice(300, None, 2) is None  # off-policy: exactly what was asked

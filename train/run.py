@@ -135,6 +135,33 @@ def read_config(out_dir: Path) -> TrainConfig:
         return TrainConfig.from_dict(yaml.safe_load(stream))
 
 
+def whole_rollouts_notice(steps: int, n_steps: int | None, n_envs: int) -> str | None:
+    """What an on-policy algorithm will really train for ``steps`` more env steps, if not exactly that.
+
+    SB3's on-policy algorithms (PPO, A2C) collect whole rollouts of ``n_steps`` per env, so they
+    train ``steps`` rounded up to a multiple of ``n_steps * n_envs``; off-policy ones (no
+    ``n_steps``) train exactly ``steps``.
+
+    Args:
+        steps: the env steps asked for.
+        n_steps: the rollout length per env, or None for an off-policy algorithm.
+        n_envs: the number of envs.
+
+    Returns:
+        A sentence saying how many steps will be trained, or None when it is ``steps``.
+    """
+    if not n_steps:
+        return None
+    rollout = n_steps * n_envs
+    trained = -(-steps // rollout) * rollout
+    if trained == steps:
+        return None
+    return (
+        f"--timesteps: {steps} more steps asked; the algorithm collects whole rollouts of {rollout} "
+        f"steps ({n_steps} per env x {n_envs} envs), so it trains {trained}"
+    )
+
+
 def train(
     config: TrainConfig, out_dir: str | Path, *, resume: bool = False, progress_bar: bool = True, verbose: int = 1
 ) -> BaseAlgorithm:
@@ -190,6 +217,10 @@ def train(
                 model, start_from = config.algo_class(env=env, verbose=0, **algo_kwargs(config)), None
             write_config(out_dir, config, start_from)
             remaining = config.timesteps - model.num_timesteps
+            if remaining > 0 and verbose:
+                notice = whole_rollouts_notice(remaining, getattr(model, "n_steps", None), model.n_envs)
+                if notice:
+                    print(notice)
             if remaining > 0 and stop.signal_received_ is None:
                 try:
                     model.learn(
