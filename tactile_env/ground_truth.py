@@ -85,6 +85,8 @@ _FILE_GLOB = "ground_truth_*.npz"
 _MEMORY_CACHE: BoundedCache[str, GroundTruth] = BoundedCache(64)  # scans by cache key, about 0.1 MB each
 #: The smallest and largest spacing of the benchmark scan's grid [m].
 SPACING_RANGE_M = (0.0005, 0.02)
+#: How far the height-field scan moves its sites for the interpolation, at most [m].
+HEIGHT_FIELD_SITE_SHIFT_M = 1e-10
 #: How a scan is made (module docstring): every node tapped in pybullet, or the vertical tap from the mesh.
 SCAN_METHODS: tuple[str, ...] = ("taps", "height_field")
 #: The env arguments that change an object's benchmark surface, as :func:`scan_object_spec` takes them.
@@ -407,8 +409,19 @@ def compute_height_field_truth(
     """
     nodes = scan_grid_xy_m(workspace, spacing_m)
     contacts, on_object = scan_contacts(nodes, mesh.vertices_m, mesh.faces, finger, contact_report)
-    surface = reconstruct_m(workspace, contacts)
+    # The interpolation's sites are moved by at most HEIGHT_FIELD_SITE_SHIFT_M, a fixed pattern far
+    # below the scan's precision: the nodes of a regular grid are cocircular four by four, which
+    # doubles the time qhull takes to triangulate them. The stored contacts are not moved.
+    shifted = contacts.copy()
+    shifted[:, :2] += HEIGHT_FIELD_SITE_SHIFT_M * _site_shifts(len(contacts))
+    surface = reconstruct_m(workspace, shifted)
     return GroundTruth(grid_contacts_m=contacts, grid_on_object=on_object, surface_m=surface, spacing_m=spacing_m)
+
+
+def _site_shifts(n: int) -> np.ndarray:
+    """A fixed pattern of n offsets (n, 2) in [-1, 1]^2, the same at every call (an additive recurrence)."""
+    index = np.arange(1, n + 1)[:, None]
+    return 2.0 * ((index * np.array([0.6180339887498949, 0.7548776662466927])) % 1.0) - 1.0
 
 
 def _expected_arrays(workspace: Workspace, spacing_m: float) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
