@@ -73,7 +73,7 @@ for two reasons that belong to pybullet, not to the geometry:
 
 Measured over the six built-ins and six procedural shapes at the 2.5 mm spacing: with
 ``"fingertip"``, 0.5-4 % of the nodes differ by more than 0.05 mm, by at most 0.64 mm, and the
-benchmark surfaces by at most 0.02 mm RMS; with ``"surface"``, 3-32 % of the nodes differ by more
+benchmark surfaces by at most 0.025 mm RMS; with ``"surface"``, 3-32 % of the nodes differ by more
 than 0.05 mm, by up to 7 mm (beside walls, where pybullet's averaged point lies on the wall), and
 the benchmark surfaces by up to 0.21 mm RMS. So the per-tap scan stays the benchmark's default,
 and this one is an option for training on many new shapes (``scan_method="height_field"``).
