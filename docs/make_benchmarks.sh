@@ -36,3 +36,29 @@ for name in paper_benchmark all_agents_benchmark test_family_benchmark robust_fi
         "results/$name/contact_locations.png" "docs/$name/"
     gzip -9 -n -c "results/$name/results.csv" > "docs/$name/results.csv.gz"
 done
+
+# The shipped distilled explorer (`learned` with no path) on the same seeds, merged beside the
+# fixed agents measured above (docs/merge_benchmarks.py checks that the seeds agree). The
+# all-agents and test-family runs above measured `learned` when it still meant the PPO policy
+# (now learned:agents/policies/ppo_tactile.pt): their `learned` rows are renamed ppo first.
+merge=".venv/bin/python docs/merge_benchmarks.py"
+$bench --objects all --agents learned "${common[@]}" --out results/distilled_alone_paper_objects
+$bench --objects "$test_family" --agents learned "${common[@]}" --out results/distilled_alone_test_family
+$bench --objects all --agents learned "${common[@]}" --out results/distilled_alone_noise_1mm \
+    --env-kwargs contact_noise_m=0.001
+$bench --objects all --agents learned "${common[@]}" --out results/distilled_alone_random_pose \
+    --env-kwargs random_pose=True
+$merge results/ppo_paper_objects results/all_agents_benchmark/results.csv --rename learned=ppo \
+    --drop gpr:no_border_prior gpc:no_border_prior gpc:authors_code
+$merge results/ppo_test_family results/test_family_benchmark/results.csv --rename learned=ppo
+$merge docs/distilled_paper_objects results/ppo_paper_objects/results.csv \
+    results/distilled_alone_paper_objects/results.csv --rename learned=distilled
+$merge docs/distilled_test_family results/ppo_test_family/results.csv \
+    results/distilled_alone_test_family/results.csv --rename learned=distilled
+$merge docs/distilled_noise_1mm results/robust_noise_1mm/results.csv \
+    results/distilled_alone_noise_1mm/results.csv --rename learned=distilled
+$merge docs/distilled_random_pose results/robust_random_pose/results.csv \
+    results/distilled_alone_random_pose/results.csv --rename learned=distilled
+for name in distilled_paper_objects distilled_test_family distilled_noise_1mm distilled_random_pose; do
+    gzip -9 -n -f "docs/$name/results.csv"
+done
