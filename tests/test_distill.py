@@ -191,6 +191,8 @@ def test_training_validation_and_held_out_objects_are_kept_apart(tmp_path):
             resolve(config_file=conf, **kwargs)
     with pytest.raises(ValueError, match="unknown key"):
         resolve(config_file=_yaml(tmp_path / "d.yml", surprise=1))
+    with pytest.raises(ValueError, match=r"max_contacts must be an integer in \[1, 10000\], got 20000"):
+        resolve(config_file=conf, max_contacts=20000)
 
 
 @pytest.mark.parametrize(

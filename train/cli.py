@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.sb3_classes import ALGOS
+from tactile_env.env import MAX_CONTACTS_LIMIT
 from tactile_env.objects import expand_object_specs, make_object
 from tactile_env.validation import integer_argument
 from tactile_env.workspace import Workspace
@@ -85,7 +86,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_non_negative_integer, help="seed of the model and the envs (default 0)")
     p.add_argument("--out", required=True, help="the run directory, e.g. runs/NAME")
     p.add_argument(
-        "--max-contacts", type=_positive_integer, help="contacts per episode (default: the config's, else 150)"
+        "--max-contacts",
+        type=integer_argument(1, MAX_CONTACTS_LIMIT),
+        help="contacts per episode (default: the config's, else 150)",
     )
     p.add_argument("--config", help="rl-zoo3-style hyperparameter YAML (default train/hyperparams/ALGO.yml)")
     p.add_argument(

@@ -40,6 +40,7 @@ from torch import nn
 
 from agents.sb3_classes import ACTIVATIONS, ALGOS, FEATURE_EXTRACTORS
 from agents.tactile_extractor import TactileExtractor
+from tactile_env.env import MAX_CONTACTS_LIMIT
 from tactile_env.objects import expand_object_specs
 from tactile_env.validation import check_choice, check_integer
 
@@ -131,7 +132,8 @@ class TrainConfig:
             minimums["checkpoint_freq"] = 1
         for name, minimum in minimums.items():
             # As a builtin int: a numpy integer would not write to config.yml.
-            object.__setattr__(self, name, check_integer(name, getattr(self, name), minimum=minimum))
+            maximum = MAX_CONTACTS_LIMIT if name == "max_contacts" else None
+            object.__setattr__(self, name, check_integer(name, getattr(self, name), minimum, maximum))
         expand_object_specs(self.objects)
         unsupported = sorted(set(self.hyperparams) & set(UNSUPPORTED_KEYS))
         if unsupported:

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from tactile_env.env import MAX_CONTACTS_LIMIT
 from tactile_env.objects import expand_object_specs
 from tactile_env.validation import check_bool, check_integer, check_number
 from tactile_env.workspace import Workspace
@@ -173,8 +174,8 @@ class DistillConfig:
 
         if self.algo != ALGO:
             raise ValueError(f"algo must be {ALGO!r}, got {self.algo!r}")
+        put("max_contacts", check_integer("max_contacts", self.max_contacts, 1, MAX_CONTACTS_LIMIT))
         for name, minimum in (
-            ("max_contacts", 1),
             ("seed", 0),
             ("rounds", 1),
             ("episodes_per_round", 1),
