@@ -45,12 +45,17 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import math
 from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from tactile_env.bounded_cache import BoundedCache
+
+#: Coordinates given as floats (a few triangles, in plain Python) or as arrays (many, in numpy).
+_Number = TypeVar("_Number", float, np.ndarray)
 
 DUPLICATE_TOLERANCE_M = 1e-9
 #: Base states (query tree, triangulation, values of the base sites alone) by a hash of the query
@@ -104,7 +109,7 @@ def natural_neighbour(
         values[near] = np.where(inside[near], 0.0, boundary_values)
     inside_indices = np.flatnonzero(inside)
     if len(inside_indices):
-        values[inside_indices] = _TriangulationGeometry(triangulation).interpolate(
+        values[inside_indices] = _TriangulationGeometry.of_delaunay(triangulation).interpolate(
             z, query_xy[inside_indices], duplicate_tolerance_m
         )
     return values
@@ -174,6 +179,9 @@ class IncrementalNaturalNeighbour:
 
     Adding a site only changes the interpolant at queries inside the circumcircles of the
     Delaunay triangles it destroys or creates, so only those queries are recomputed.
+    The triangulation is updated by Bowyer-Watson insertion of the one site
+    (:meth:`_TriangulationGeometry.inserted`); where that cannot be done safely (a site not
+    strictly inside the hull, a cavity not star-shaped from the site) qhull rebuilds it.
     The values equal :func:`natural_neighbour` of all sites so far (tested).
 
     Args:
@@ -201,22 +209,23 @@ class IncrementalNaturalNeighbour:
 
     def _base_state_for(self) -> tuple:
         self._query_tree = cKDTree(self.query_xy)
-        self._triangulate()
-        _, boundary_distance = _hull_boundary_interpolation(self._triangulation, self._base_z, self.query_xy)
-        if np.any(self._triangulation.find_simplex(self.query_xy) < 0) or np.any(
-            boundary_distance <= DUPLICATE_TOLERANCE_M
-        ):
+        triangulation = Delaunay(self._xy)
+        self._geometry = _TriangulationGeometry.of_delaunay(triangulation)
+        _, boundary_distance = _hull_boundary_interpolation(triangulation, self._base_z, self.query_xy)
+        if np.any(triangulation.find_simplex(self.query_xy) < 0) or np.any(boundary_distance <= DUPLICATE_TOLERANCE_M):
             raise ValueError("every query point must lie strictly inside the convex hull of base_xy")
         self._values = np.zeros(len(self.query_xy))
         self._recompute(np.arange(len(self.query_xy)))
-        return self._query_tree, self._triangulation, self._geometry, self._triangle_keys, self._values.copy()
+        return self._query_tree, self._geometry, self._values.copy()
 
     def reset(self) -> None:
         """Forget every added site: back to the base sites only."""
         self._xy = self._base_xy.copy()
         self._z_sum = self._base_z.copy()
         self._count = np.ones(len(self._base_z))
-        self._query_tree, self._triangulation, self._geometry, self._triangle_keys, base_values = self._base_state
+        # The cached geometry is shared by every instance of this base; it is never written to,
+        # since an insertion builds new arrays (:meth:`_TriangulationGeometry.inserted`).
+        self._query_tree, self._geometry, base_values = self._base_state
         self._values = base_values.copy()
 
     @property
@@ -242,21 +251,20 @@ class IncrementalNaturalNeighbour:
             # A repeated site: the merged value is the mean, as in natural_neighbour.
             self._z_sum[nearest] += z
             self._count[nearest] += 1
-            incident = np.any(self._triangulation.simplices == nearest, axis=1)
+            incident = np.any(self._geometry.simplices == nearest, axis=1)
             affected = self._queries_in_circles(self._geometry.centres[incident], self._geometry.radii[incident])
             self._recompute(affected)
             return affected
-        old_keys = self._triangle_keys
-        old_centres, old_radii = self._geometry.centres, self._geometry.radii
+        old = self._geometry
         self._xy = np.vstack([self._xy, xy])
         self._z_sum = np.append(self._z_sum, z)
         self._count = np.append(self._count, 1.0)
-        self._triangulate()
-        new_keys = self._triangle_keys
-        destroyed = ~_contained(old_keys, new_keys)
-        created = ~_contained(new_keys, old_keys)
-        centres = np.vstack([old_centres[destroyed], self._geometry.centres[created]])
-        radii = np.concatenate([old_radii[destroyed], self._geometry.radii[created]])
+        insertion = self._inserted(old)
+        if insertion is None:
+            insertion = self._rebuilt(old)
+        self._geometry, destroyed, created = insertion
+        centres = np.vstack([old.centres[destroyed], self._geometry.centres[created]])
+        radii = np.concatenate([old.radii[destroyed], self._geometry.radii[created]])
         affected = self._queries_in_circles(centres, radii)
         self._recompute(affected)
         return affected
@@ -271,31 +279,28 @@ class IncrementalNaturalNeighbour:
         Returns:
             The surface at the query points, (m,).
         """
-        saved = (
-            self._xy,
-            self._z_sum.copy(),
-            self._count.copy(),
-            self._triangulation,
-            self._geometry,
-            self._triangle_keys,
-        )
+        # add replaces the geometry and the site arrays rather than writing into them, apart
+        # from a duplicate's sum and count, hence their copies.
+        saved = (self._xy, self._z_sum.copy(), self._count.copy(), self._geometry)
         saved_values = self._values.copy()
         try:
             self.add(xy, z)
             return self._values
         finally:
-            self._xy, self._z_sum, self._count, self._triangulation, self._geometry, self._triangle_keys = saved
+            self._xy, self._z_sum, self._count, self._geometry = saved
             self._values = saved_values
 
-    def _triangulate(self) -> None:
-        self._triangulation = Delaunay(self._xy)
-        self._geometry = _TriangulationGeometry(self._triangulation)
-        simplices = self._triangulation.simplices.astype(np.int64)
-        smallest, largest = simplices.min(axis=1), simplices.max(axis=1)
-        middle = simplices.sum(axis=1) - smallest - largest
-        # Site indices only grow, so a fixed base keeps keys comparable across insertions.
-        base = np.int64(1 << 20)
-        self._triangle_keys = (smallest * base + middle) * base + largest
+    def _inserted(self, old: _TriangulationGeometry) -> tuple[_TriangulationGeometry, np.ndarray, np.ndarray] | None:
+        """The Bowyer-Watson insertion of the last site into ``old``; None where it cannot be trusted."""
+        return old.inserted(self._xy)
+
+    def _rebuilt(self, old: _TriangulationGeometry) -> tuple[_TriangulationGeometry, np.ndarray, np.ndarray]:
+        """The triangulation of all sites by qhull, and the triangles destroyed and created, told by their keys."""
+        new = _TriangulationGeometry.of_delaunay(Delaunay(self._xy))
+        old_keys, new_keys = old.keys(), new.keys()
+        destroyed = np.flatnonzero(~_contained(old_keys, new_keys))
+        created = np.flatnonzero(~_contained(new_keys, old_keys))
+        return new, destroyed, created
 
     def _queries_in_circles(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
         if len(centres) == 0:
@@ -318,24 +323,192 @@ def _contained(keys: np.ndarray, other: np.ndarray) -> np.ndarray:
     return ordered[position] == keys
 
 
-class _TriangulationGeometry:
-    """Counter-clockwise simplices, neighbours and circumcircles of a Delaunay triangulation."""
+#: A fan triangle (a, b, p) of a Bowyer-Watson insertion is trusted only where its orientation
+#: cross(b - a, p - a) exceeds this fraction of |b - a| * max(|p - a|, |p - b|) (the sine of its
+#: angle, roughly): far above the rounding of the cross product (about 1e-16 of that), so a
+#: positive sign is the true one, and far below any triangle a real contact makes.
+_FAN_ORIENTATION_EPSILON = 1e-10
 
-    def __init__(self, triangulation: Delaunay) -> None:
+
+class _TriangulationGeometry:
+    """Counter-clockwise simplices, neighbours and circumcircles of a Delaunay triangulation.
+
+    Never written to once built: an insertion makes a new one, so one geometry can be shared
+    (the cached base state) and kept (to undo an insertion).
+
+    Args:
+        points: the sites (n, 2) [m].
+        topology: per triangle (t, 6), its vertices counter-clockwise, then the triangle across the
+            edge opposite each vertex (-1 on the hull).
+        circles: per triangle (t, 4), its circumcentre (x, y) [m], circumradius r [m] and the
+            centre's power x^2 + y^2 - r^2 [m^2].
+
+    Attributes:
+        points: as given.
+        simplices: the vertices (t, 3), a view of ``topology``.
+        neighbours: the neighbours (t, 3), a view of ``topology``.
+        centres: the circumcentres (t, 2) [m], a view of ``circles``.
+        radii: the circumradii (t,) [m], a view of ``circles``.
+    """
+
+    def __init__(self, points: np.ndarray, topology: np.ndarray, circles: np.ndarray) -> None:
+        # One array for the integers and one for the floats, so that an insertion copies two.
+        self.points = points
+        self._topology = topology
+        self._circles = circles
+        self.simplices = topology[:, :3]
+        self.neighbours = topology[:, 3:]
+        self.centres = circles[:, :2]
+        self.radii = circles[:, 2]
+        self._centre_power = circles[:, 3]
+
+    @classmethod
+    def of_delaunay(cls, triangulation: Delaunay) -> _TriangulationGeometry:
+        """The geometry of a qhull triangulation, its triangles turned counter-clockwise."""
         points = triangulation.points
-        simplices = triangulation.simplices.copy()
-        neighbours = triangulation.neighbors.copy()
+        simplices = triangulation.simplices.astype(np.int64)
+        neighbours = triangulation.neighbors.astype(np.int64)
         a, b, c = (points[simplices[:, k]] for k in range(3))
         clockwise = _cross(b - a, c - a) < 0
         # Swap vertices 1 and 2 (and the neighbours opposite them) to make every triangle CCW.
         simplices[clockwise, 1], simplices[clockwise, 2] = simplices[clockwise, 2], simplices[clockwise, 1].copy()
         neighbours[clockwise, 1], neighbours[clockwise, 2] = neighbours[clockwise, 2], neighbours[clockwise, 1].copy()
-        self.points = points
-        self.simplices = simplices
-        self.neighbours = neighbours
-        self.centres = _circumcentres(points[simplices[:, 0]], points[simplices[:, 1]], points[simplices[:, 2]])
-        self.radii = np.linalg.norm(points[simplices[:, 0]] - self.centres, axis=1)
-        self._centre_power = (self.centres**2).sum(axis=1) - self.radii**2
+        return cls(points, np.hstack([simplices, neighbours]), _circumcircles(points, simplices))
+
+    def keys(self) -> np.ndarray:
+        """One integer per triangle (t,) that names its vertex set, whatever their order."""
+        simplices = self.simplices
+        smallest, largest = simplices.min(axis=1), simplices.max(axis=1)
+        middle = simplices.sum(axis=1) - smallest - largest
+        # Site indices only grow, so a fixed base keeps keys comparable across insertions.
+        base = np.int64(1 << 20)
+        return (smallest * base + middle) * base + largest
+
+    def inserted(self, points: np.ndarray) -> tuple[_TriangulationGeometry, np.ndarray, np.ndarray] | None:
+        """Bowyer-Watson insertion of the last of ``points`` (the others being this geometry's sites).
+
+        The cavity is the connected set of triangles whose circumcircle strictly contains the new
+        site p, grown from the triangle that holds p; it is replaced by the fan of its boundary
+        edges to p (Bowyer 1981, Watson 1981). Every step is checked: p must lie in a triangle
+        (so inside the hull), the cavity's boundary must be one simple cycle with two edges more
+        than the cavity has triangles (a disc with no vertex inside, which would be lost), every
+        fan triangle must be counter-clockwise by a margin (the cavity star-shaped from p, which
+        also keeps p off the hull), and the triangles outside must face the cavity across its
+        edges. Where a check fails the caller rebuilds with qhull. The cavity holds a few
+        triangles, so it is walked in plain Python; numpy does the in-circle test of every
+        triangle and the copies.
+
+        Args:
+            points: the sites (n + 1, 2) [m], this geometry's n and then the new one.
+
+        Returns:
+            The new geometry, the indices of the triangles destroyed (in this geometry) and of
+            those created (in the new one, the destroyed slots first); None where a check failed.
+        """
+        site = len(points) - 1
+        px, py = float(points[site, 0]), float(points[site, 1])
+        circles = self._circles
+        # The in-circle test of :meth:`cavity_pairs`, so that the cavity is the one a query there sees.
+        power = (px * px + py * py) - 2.0 * (px * circles[:, 0] + py * circles[:, 1]) + circles[:, 3]
+        candidates = np.flatnonzero(power < 0.0)
+        candidate_list = candidates.tolist()
+        rows = self._topology[candidates]
+        corners = self.points[rows[:, :3]].tolist()
+        rows_list = rows.tolist()
+        local = {triangle: i for i, triangle in enumerate(candidate_list)}
+        # The triangle that holds p (on an edge counts) is among them: its circumcircle holds all of it.
+        start = next(
+            (
+                i
+                for i, ((ax, ay), (bx, by), (cx, cy)) in enumerate(corners)
+                if (bx - ax) * (py - ay) - (by - ay) * (px - ax) >= 0.0
+                and (cx - bx) * (py - by) - (cy - by) * (px - bx) >= 0.0
+                and (ax - cx) * (py - cy) - (ay - cy) * (px - cx) >= 0.0
+            ),
+            None,
+        )
+        if start is None:
+            return None
+        cavity = {start}
+        frontier = [start]
+        while frontier:
+            for neighbour in rows_list[frontier.pop()][3:]:
+                j = local.get(neighbour)
+                if j is not None and j not in cavity:
+                    cavity.add(j)
+                    frontier.append(j)
+        # The boundary edges a -> b, counter-clockwise around the cavity, by a: b, the triangle
+        # outside (-1: the hull), the cavity triangle inside.
+        edge_from: dict[int, tuple[int, int, int]] = {}
+        vertex_xy: dict[int, list[float]] = {}
+        n_edges = 0
+        for i in cavity:
+            row = rows_list[i]
+            for k in range(3):
+                if local.get(row[3 + k]) not in cavity:
+                    edge_from[row[(k + 1) % 3]] = (row[(k + 2) % 3], row[3 + k], candidate_list[i])
+                    vertex_xy[row[(k + 1) % 3]] = corners[i][(k + 1) % 3]
+                    n_edges += 1
+        if n_edges != len(cavity) + 2 or len(edge_from) != n_edges:
+            return None
+        first = min(edge_from)  # a start that does not hang on the set's order
+        cycle = [first]
+        while len(cycle) <= n_edges:
+            following = edge_from[cycle[-1]][0]
+            if following == first:
+                break
+            if following not in edge_from:
+                return None
+            cycle.append(following)
+        if len(cycle) != n_edges:
+            return None
+        destroyed = sorted(candidate_list[i] for i in cavity)
+        n_triangles = len(self._topology)
+        created = [*destroyed, n_triangles, n_triangles + 1]
+        outside_list = [edge_from[a][1] for a in cycle]
+        outside_rows = self._topology[outside_list, 3:].tolist()
+        fan_topology, fan_circles, facing = [], [], []
+        for i, a in enumerate(cycle):
+            b, outside, inside = edge_from[a]
+            (ax, ay), (bx, by) = vertex_xy[a], vertex_xy[b]
+            abx, aby, apx, apy, bpx, bpy = bx - ax, by - ay, px - ax, py - ay, px - bx, py - by
+            orientation = abx * apy - aby * apx
+            ab2, ap2, bp2 = abx * abx + aby * aby, apx * apx + apy * apy, bpx * bpx + bpy * bpy
+            if not orientation > _FAN_ORIENTATION_EPSILON * math.sqrt(ab2 * max(ap2, bp2)):
+                return None
+            # Fan triangle i is (a, b, p): across b p lies fan triangle i + 1, across p a fan
+            # triangle i - 1, across a b the triangle outside.
+            fan_topology.append([a, b, site, created[(i + 1) % n_edges], created[i - 1], outside])
+            # The circle as :func:`_circumcircles` computes it, from the vertex it would choose.
+            corners_by_origin = [(a, ax, ay), (b, bx, by), (site, px, py)]
+            origin = max(range(3), key=lambda k: ((bp2, ap2, ab2)[k], -corners_by_origin[k][0]))
+            (_, ox, oy), (_, ux, uy), (_, vx, vy) = (corners_by_origin[(origin + k) % 3] for k in range(3))
+            offset_x, offset_y = _circumcentre_offset(ox, oy, ux, uy, vx, vy)
+            centre_x, centre_y = ox + offset_x, oy + offset_y
+            radius = math.sqrt(offset_x * offset_x + offset_y * offset_y)
+            fan_circles.append(
+                [centre_x, centre_y, radius, centre_x * centre_x + centre_y * centre_y - radius * radius]
+            )
+            if outside >= 0:
+                if outside_rows[i].count(inside) != 1:
+                    return None
+                facing.append((outside, 3 + outside_rows[i].index(inside), created[i]))
+        new_topology = np.array(fan_topology, dtype=np.int64)
+        new_circles = np.array(fan_circles)
+        if not np.all(np.isfinite(new_circles)):
+            return None
+        topology = np.concatenate([self._topology, new_topology[-2:]])
+        topology[destroyed] = new_topology[:-2]
+        if facing:
+            facing_triangle, facing_column, fan_triangle = zip(*facing, strict=True)
+            topology[list(facing_triangle), list(facing_column)] = fan_triangle
+        circles = np.concatenate([self._circles, new_circles[-2:]])
+        circles[destroyed] = new_circles[:-2]
+        return (
+            _TriangulationGeometry(points, topology, circles),
+            np.array(destroyed, dtype=np.int64),
+            np.array(created, dtype=np.int64),
+        )
 
     def _nearest_site(self, query_xy: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Whether each query lies within ``tolerance_m`` of a site, and that site's index, per query.
@@ -523,26 +696,51 @@ def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
 
 
-def _circumcentres(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Circumcentres of triangles (a, b, c), each of shape (k, 2)."""
-    ab, ac = b - a, c - a
-    denominator = 2.0 * _cross(ab, ac)
-    ab2 = (ab**2).sum(axis=1)
-    ac2 = (ac**2).sum(axis=1)
-    offset_x = (ac[:, 1] * ab2 - ab[:, 1] * ac2) / denominator
-    offset_y = (ab[:, 0] * ac2 - ac[:, 0] * ab2) / denominator
-    return a + np.column_stack([offset_x, offset_y])
+def _circumcircles(points: np.ndarray, simplices: np.ndarray) -> np.ndarray:
+    """Circumcentre (x, y) [m], circumradius [m] and the centre's power x^2 + y^2 - r^2 [m^2] of triangles, (t, 4).
+
+    Computed from the vertex of the largest angle (opposite the longest edge; of the tied ones the
+    lowest site index), whatever the order of the vertices: the cross product then has its smallest
+    relative error (about 1e-16 / sin of that angle; from the vertex of a needle's sharp angle it
+    is 1e-16 times the needle's aspect ratio), and a triangle's circle does not hang on how qhull
+    or an insertion ordered it.
+
+    Args:
+        points: the sites (n, 2) [m].
+        simplices: the triangles' vertices (t, 3), counter-clockwise.
+    """
+    corners = points[simplices]
+    opposite = corners[:, [2, 0, 1]] - corners[:, [1, 2, 0]]
+    length2 = opposite[..., 0] * opposite[..., 0] + opposite[..., 1] * opposite[..., 1]
+    longest = length2 == length2.max(axis=1, keepdims=True)
+    origin = np.where(longest, simplices, np.iinfo(np.int64).max).argmin(axis=1)
+    rows = np.arange(len(simplices))
+    (ox, oy), (ux, uy), (vx, vy) = (corners[rows, (origin + k) % 3].T for k in range(3))
+    offset_x, offset_y = _circumcentre_offset(ox, oy, ux, uy, vx, vy)
+    centre_x, centre_y = ox + offset_x, oy + offset_y
+    radii = np.sqrt(offset_x * offset_x + offset_y * offset_y)
+    return np.column_stack([centre_x, centre_y, radii, centre_x * centre_x + centre_y * centre_y - radii * radii])
+
+
+def _circumcentre_offset(ax: _Number, ay: _Number, bx: _Number, by: _Number, cx: _Number, cy: _Number) -> tuple:
+    """The circumcentre of triangles (a, b, c) less a, as (x, y), from coordinates: arrays or floats alike.
+
+    Written with elementwise operations only, so that floats (a few triangles, in plain Python)
+    and arrays give the same bits.
+    """
+    abx, aby, acx, acy = bx - ax, by - ay, cx - ax, cy - ay
+    denominator = 2.0 * (abx * acy - aby * acx)
+    ab2 = abx * abx + aby * aby
+    ac2 = acx * acx + acy * acy
+    return (acy * ab2 - aby * ac2) / denominator, (abx * ac2 - acx * ab2) / denominator
 
 
 def _circumcentre_xy(
     ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray, cx: np.ndarray, cy: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Circumcentres (x, y) of triangles (a, b, c) given by coordinate arrays: :func:`_circumcentres` term by term."""
-    abx, aby, acx, acy = bx - ax, by - ay, cx - ax, cy - ay
-    denominator = 2.0 * (abx * acy - aby * acx)
-    ab2 = abx**2 + aby**2
-    ac2 = acx**2 + acy**2
-    return ax + (acy * ab2 - aby * ac2) / denominator, ay + (abx * ac2 - acx * ab2) / denominator
+    """Circumcentres (x, y) of triangles (a, b, c) given by coordinate arrays."""
+    offset_x, offset_y = _circumcentre_offset(ax, ay, bx, by, cx, cy)
+    return ax + offset_x, ay + offset_y
 
 
 def _inner_distance(triangulation: Delaunay, query_xy: np.ndarray) -> np.ndarray:
