@@ -306,9 +306,10 @@ class IncrementalNaturalNeighbour:
         if len(centres) == 0:
             return np.zeros(0, dtype=np.int64)
         hits = self._query_tree.query_ball_point(centres, radii * (1.0 + 1e-9) + 1e-12, return_sorted=False)
-        if len(hits) == 0:
-            return np.zeros(0, dtype=np.int64)
-        return np.unique(np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64))
+        # A mask over the queries merges the circles' hits, sorted, cheaper than np.unique's sort.
+        hit = np.zeros(len(self.query_xy), dtype=bool)
+        hit[np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64)] = True
+        return np.flatnonzero(hit)
 
     def _recompute(self, affected: np.ndarray) -> None:
         if len(affected):
