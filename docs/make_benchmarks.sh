@@ -29,8 +29,13 @@ $bench --objects all --agents random,gpr,gpc "${common[@]}" --out results/robust
 $bench --objects all --agents random,gpr,gpc "${common[@]}" --out results/robust_random_pose \
     --env-kwargs random_pose=True
 
+# Meshes no agent was trained or tuned on: eight meshes that ship with pybullet (pybullet_data),
+# copied into results/unseen_meshes/ and checked by SHA-256 (docs/unseen_meshes.py).
+$bench --objects "$(.venv/bin/python docs/unseen_meshes.py)" --agents random,gpr,gpc,grid,learned "${common[@]}" \
+    --out results/unseen_meshes_benchmark
+
 for name in paper_benchmark all_agents_benchmark test_family_benchmark robust_fingertip robust_noise_1mm \
-    robust_random_pose; do
+    robust_random_pose unseen_meshes_benchmark; do
     mkdir -p "docs/$name"
     cp "results/$name/summary.md" "results/$name/summary.json" "results/$name/rmse_curves.png" \
         "results/$name/contact_locations.png" "docs/$name/"
