@@ -344,6 +344,8 @@ class Finger:
                 raise RuntimeError(f"the fingertip penetrates the scene at every height above {xy} m")
             distance, where = self._separation_m(xy, height, search_m)
         for _ in range(6):
+            # Known flaw (README, Tapping): a negative distance, an overshoot into the object, also
+            # passes; kept, since fixing it moves every published number.
             if distance <= tolerance:
                 return height, where
             height -= distance
