@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
-# The seed spread of the distillation recipe (README, "Learned explorers"): train seeds 1 and 2
-# with the shipped config, benchmark them on the paper objects and the test family, and merge them
-# beside gpc and the shipped explorer (seed 0). Run from the repository root after
-# `make install` and docs/make_benchmarks.sh (for the shipped explorer's tables it merges with).
+# The seed spread of the 60-shape distillation recipe (README, "Learned explorers"): train seeds 1
+# and 2 with train/hyperparams/distill_60_shapes.yml, score them and seed 0 (the file
+# agents/policies/distilled_explorer_60_shapes.pt) and the 1,000-shape explorer on the same
+# validation episodes, benchmark seeds 1 and 2 on the paper objects and the test family, and merge
+# them beside gpc and seed 0. Run from the repository root after `make install` and
+# docs/make_benchmarks.sh. The committed docs/distilled_seeds_* were made while seed 0 was the
+# shipped `learned`, from its rows of docs/distilled_*; here seed 0 is benchmarked by its file.
 # On this project's 2-core machine the two trainings took 14 and 20 minutes, the benchmarks a few.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,22 +16,24 @@ test_family="random-test:0,random-test:1,random-test:2,random-test:3,random-test
 mkdir -p results/candidates
 for seed in 1 2; do
     [ -f "runs/distill_seed$seed/policy.pt" ] || .venv/bin/python -m train --algo distill --n-jobs 2 \
-        --seed "$seed" --out "runs/distill_seed$seed"
+        --config train/hyperparams/distill_60_shapes.yml --seed "$seed" --out "runs/distill_seed$seed"
     cp "runs/distill_seed$seed/policy.pt" "results/candidates/seed$seed.pt"
     cp "runs/distill_seed$seed/policy.json" "results/candidates/seed$seed.json"
 done
+seed0="learned:agents/policies/distilled_explorer_60_shapes.pt"
 candidates="learned:results/candidates/seed1.pt,learned:results/candidates/seed2.pt"
-# Selection: the same validation episodes for every candidate (train-family shapes outside the pool).
-$bench --objects random:1000-1009 --agents "learned,$candidates" --runs 4 --contacts 150 --jobs 2 \
-    --out results/selection_seeds
-$bench --objects all --agents "$candidates" "${common[@]}" --out results/seeds_paper_objects
-$bench --objects "$test_family" --agents "$candidates" "${common[@]}" --out results/seeds_test_family
-renames=(--rename learned:results/candidates/seed1.pt=distilled_seed1
-    learned:results/candidates/seed2.pt=distilled_seed2 distilled=distilled_seed0)
+# Selection: the same validation episodes for every candidate (train-family shapes outside the
+# pools), gpc beside them for scale.
+$bench --objects random:1000-1009 --agents "$seed0,$candidates,learned,gpc" --runs 4 --contacts 150 \
+    --jobs 2 --out results/selection
+$bench --objects all --agents "$seed0,$candidates" "${common[@]}" --out results/seeds_paper_objects
+$bench --objects "$test_family" --agents "$seed0,$candidates" "${common[@]}" --out results/seeds_test_family
+renames=(--rename "$seed0=distilled_seed0" learned:results/candidates/seed1.pt=distilled_seed1
+    learned:results/candidates/seed2.pt=distilled_seed2)
 $merge docs/distilled_seeds_paper_objects docs/distilled_paper_objects/results.csv.gz \
-    results/seeds_paper_objects/results.csv "${renames[@]}" --drop random gpr grid oracle ppo
+    results/seeds_paper_objects/results.csv "${renames[@]}" --drop random gpr grid oracle ppo distilled
 $merge docs/distilled_seeds_test_family docs/distilled_test_family/results.csv.gz \
-    results/seeds_test_family/results.csv "${renames[@]}" --drop random gpr grid ppo
+    results/seeds_test_family/results.csv "${renames[@]}" --drop random gpr grid ppo distilled
 for name in distilled_seeds_paper_objects distilled_seeds_test_family; do
     gzip -9 -n -f "docs/$name/results.csv"
 done

@@ -1,16 +1,16 @@
-# The run behind distilled_explorer.pt (runs/distill/config.yml, as train/distill/run.py writes it):
-#   python -m train --algo distill --n-jobs 2 --out runs/distill
-# from commit 22ea4ff (exported with git archive, so provenance.git_commit below reads unknown),
-# from scratch (an empty benchmark-scan cache: 81 scans), on this project's 2-core machine shared
-# with other jobs (load average 3.5 to 4.5): 19 min 38 s of wall clock, 833 s of user CPU.
-# Round 1 (one DAgger round after cloning) was shipped: validation score 1.309 mm against 1.581 for
+# The run behind distilled_explorer.pt (runs/distill_pool/config.yml, as train/distill/run.py writes it):
+#   python -m train --algo distill --config train/hyperparams/distill_pool.yml --n-jobs 2 --seed 0 --out runs/distill_pool
+# from commit 9d29575 with train/hyperparams/distill_pool.yml added (committed since as
+# train/hyperparams/distill.yml, the values unchanged), on this project's 2-core machine shared
+# with other jobs (benchmarks running beside it): 17 min 32 s of wall clock, 1109 s of user CPU.
+# Round 1 (one DAgger round after cloning) was shipped: validation score 1.196 mm against 1.468 for
 # round 0 on random:1000-1009 (train family, never trained on); distilled_explorer_evaluations.csv
 # holds every evaluation episode of both rounds (the held-out ones are reported only).
-objects: random:0-59
+objects: random:0-999
 max_contacts: 150
 seed: 0
 rounds: 2
-episodes_per_round: 40
+episodes_per_round: 100
 keep_every: 2
 random_episode_prob: 0.25
 beta_range:
@@ -29,8 +29,8 @@ learning_rate: 0.002
 batch_size: 32
 huber_beta_mm: 2.0
 steps_per_round:
-- 1500
-- 1200
+- 2500
+- 2000
 val_fraction: 0.05
 channels_last: true
 validation_objects:
@@ -60,11 +60,12 @@ eval_objects:
 eval_runs: 1
 torch_threads: 1
 env_kwargs: {}
-config_file: /tmp/distill_snap/train/hyperparams/distill.yml
+config_file: train/hyperparams/distill_pool.yml
 algo: distill
 provenance:
   tactile_env_version: 0.1.0
   stable_baselines3_version: 2.9.2
   torch_version: 2.13.0+cpu
-  git_commit: unknown
-  command: /work/main/.venv/bin/python -m train --algo distill --n-jobs 2 --out /tmp/distill_runs/default
+  git_commit: 9d2957597c78366d3cb3ce621f5decb57e420f6f
+  command: .venv/bin/python -m train --algo distill --config train/hyperparams/distill_pool.yml
+    --n-jobs 2 --seed 0 --out runs/distill_pool --no-progress-bar

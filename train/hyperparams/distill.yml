@@ -1,25 +1,20 @@
 # Distillation of the privileged teacher into an acquisition net (python -m train --algo distill,
-# train/distill/). Every value is the best configuration of the prototype's log
-# (/work/proto/runs/*/config.json and evaluations.jsonl), chosen there on train-family shapes only:
-# its validation shapes random:1000-1009 and dev shapes random:2000-2009, never on the test family
-# or the paper's objects.
-#  - rounds 2 (cloning, then one DAgger round): on random:1000-1009 (3 runs) the run "base" scored
-#    1.98/1.50/1.09/0.84 mm at 25/50/100/150 contacts after cloning, 2.03/1.56/1.06/0.81 after one
-#    DAgger round and 2.19/1.67/1.11/0.89 after two; the pipeline picks the better of the rounds on
-#    validation_objects (train/distill/evaluate.py).
-#  - distance_scale_cells 4: cloned from the same states, d4_bc scored 2.62/1.93/1.01/0.82 on
-#    random:2000-2009 (3 runs), d40_bc (the scale n_cells = 40) 2.65/2.02/1.44/1.14.
-#  - the loss: Huber with beta 2 mm on the target in mm ("base", d4_bc); the log target (log_bc),
-#    a listwise loss (lw_bc), a near-MSE Huber (mse_bc, beta 20), a cosine rate over 3 rounds
-#    (pool3_cos) and a wider pool of 120 shapes at 1 state in 6 (div_bc) all scored worse.
+# train/distill/): the recipe of agents/policies/distilled_explorer.pt. It is the configuration of
+# distill_60_shapes.yml (the first shipped recipe; its comments give where each value comes from)
+# with a pool of 1,000 train-family shapes instead of 60, 100 episodes per round instead of 40 (181
+# distinct shapes are met) and more gradient steps for the larger rounds. It was trained
+# as train/hyperparams/distill_pool.yml (the name its policy's JSON records) and shipped because it
+# scored best on the validation shapes random:1000-1009 (outside the pool), on the same episodes
+# for every candidate: 1.20 mm against 1.27, 1.34 and 1.44 for seeds 0, 1 and 2 of
+# distill_60_shapes.yml (README, "Learned explorers"); the choice read validation scores only.
 # Keys: see train/distill/config.py (DistillConfig). env_kwargs.object and max_contacts are the
 # defaults of --objects and --max-contacts; the training objects must be train-family shapes random:K.
 TactileExplore-v0:
   env_kwargs:
-    object: "random:0-59"
+    object: "random:0-999"
     max_contacts: 150
   rounds: 2                    # round 0 clones the teacher, each later one is a DAgger round
-  episodes_per_round: 40
+  episodes_per_round: 100
   keep_every: 2                # one state labelled in every 2 steps (at a random offset per episode)
   random_episode_prob: 0.25    # episodes acted at uniform random cells
   beta_range: [0.3, 1.0]       # cloning: the teacher acts with probability beta ~ U(range), else random cells
@@ -33,7 +28,7 @@ TactileExplore-v0:
   learning_rate: 2.0e-3        # Adam, constant
   batch_size: 32
   huber_beta_mm: 2.0
-  steps_per_round: [1500, 1200]  # gradient steps of each round; the last entry repeats
+  steps_per_round: [2500, 2000]  # gradient steps of each round; the last entry repeats
   val_fraction: 0.05           # states held out of each round's fit, for its validation loss
   channels_last: true          # ~35 % faster convolutions on one CPU core
   validation_objects: "random:1000-1009"  # train-family shapes, never trained on: model selection
