@@ -25,8 +25,10 @@ from train.distill.collect import load_states
 from train.distill.config import DEFAULT_CONFIG_FILE, DistillConfig, resolve
 from train.distill.evaluate import HELDOUT, VALIDATION, selection_score
 from train.distill.fit import fit_round, load_checkpoint, new_fit, save_checkpoint
+from train.distill.plot import round_curves
 from train.distill.run import read_config, select_round
 from train.distill.shards import DamagedShardError, load_shard
+from train.plot import main as plot_main
 
 MAX_CONTACTS = 8
 #: The shipped file with a tiny schedule: 2 episodes of 8 contacts, a net of width 2, 5 steps, scans at 1 cm.
@@ -232,3 +234,20 @@ def test_the_round_shipped_is_chosen_on_validation_rows_only(run_dir):
     assert select_round([r for r in rows if r["set"] == HELDOUT], config) == 1  # no validation: the last round
     with pytest.raises(ValueError, match="validation episodes only"):
         selection_score(rows, config)
+
+
+def test_the_training_curve_of_a_distill_run_has_its_rounds_and_refuses_the_sb3_csv(run_dir, tmp_path, capsys):
+    curves = round_curves(run_dir / "evaluations.csv")
+    rows = (run_dir / "evaluations.csv").read_text().splitlines()[1:]
+    validation = [r for r in rows if f",{VALIDATION}," in r]
+    assert set(curves) <= {VALIDATION, HELDOUT} and curves[VALIDATION]
+    counts, rmse_mm = curves[VALIDATION][0]
+    assert list(counts) == [MAX_CONTACTS] and len(rmse_mm) == 1 and np.isfinite(rmse_mm).all()
+    first_round = [float(r.split(",")[5]) for r in validation if r.startswith("0,")]
+    assert rmse_mm[0] == pytest.approx(np.mean(first_round))
+    png = tmp_path / "curve.png"
+    plot_main([str(run_dir), "--png", str(png)])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(SystemExit) as exit_info:
+        plot_main([str(run_dir), "--csv", str(tmp_path / "x.csv")])
+    assert exit_info.value.code == 2 and "a distill run has rounds" in capsys.readouterr().err

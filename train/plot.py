@@ -1,5 +1,8 @@
 """The training curve of a run: ``python -m train.plot runs/NAME [--png PATH] [--csv PATH]``.
 
+A distillation run (``--algo distill``) gets its own figure, its rounds' evaluations
+(:mod:`train.distill.plot`), and no CSV. For the SB3 algorithms:
+
 Writes a CSV of the training episodes (from ``monitor/*.monitor.csv``: env steps so far,
 return, final and start RMSE [mm]) and a PNG with two panels: the final RMSE of the training
 episodes (moving mean) and the mean final RMSE on the evaluation objects (``evaluations.csv``),
@@ -20,6 +23,9 @@ from matplotlib.figure import Figure
 
 from tactile_bench.figure_style import new_figure, save_figure
 from tactile_env.objects import FAMILY_SPECS, expand_object_specs
+from train.distill.config import ALGO as DISTILL_ALGO
+from train.distill.plot import distill_curve_figure
+from train.distill.run import run_algo
 
 EPISODE_COLUMNS = ("timesteps", "return_mm", "final_rmse_mm", "start_rmse_mm")
 
@@ -182,6 +188,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if not (args.run_dir / "evaluations.csv").is_file():
         parser.error(f"{args.run_dir} has no evaluations.csv (was it trained with --eval-freq 0?)")
+    if run_algo(args.run_dir) == DISTILL_ALGO:
+        if args.csv is not None:
+            parser.error("--csv writes SB3 training episodes; a distill run has rounds (its evaluations.csv)")
+        save_figure(distill_curve_figure(args.run_dir), args.png or args.run_dir / "training_curve.png")
+        return
     write_episodes_csv(training_episodes(args.run_dir), args.csv or args.run_dir / "training_episodes.csv")
     plot(args.run_dir, args.png or args.run_dir / "training_curve.png")
 
