@@ -214,18 +214,21 @@ class IncrementalNaturalNeighbour:
         _, boundary_distance = _hull_boundary_interpolation(triangulation, self._base_z, self.query_xy)
         if np.any(triangulation.find_simplex(self.query_xy) < 0) or np.any(boundary_distance <= DUPLICATE_TOLERANCE_M):
             raise ValueError("every query point must lie strictly inside the convex hull of base_xy")
+        on_site, nearest = self._geometry._nearest_site(self.query_xy, DUPLICATE_TOLERANCE_M)
+        self._site_of_query = np.where(on_site, nearest, -1)
         self._values = np.zeros(len(self.query_xy))
         self._recompute(np.arange(len(self.query_xy)))
-        return self._query_tree, self._geometry, self._values.copy()
+        return self._query_tree, self._geometry, self._site_of_query, self._values.copy()
 
     def reset(self) -> None:
         """Forget every added site: back to the base sites only."""
         self._xy = self._base_xy.copy()
         self._z_sum = self._base_z.copy()
         self._count = np.ones(len(self._base_z))
-        # The cached geometry is shared by every instance of this base; it is never written to,
-        # since an insertion builds new arrays (:meth:`_TriangulationGeometry.inserted`).
-        self._query_tree, self._geometry, base_values = self._base_state
+        # The cached geometry and sites of the queries are shared by every instance of this base;
+        # they are never written to, since an insertion builds new arrays
+        # (:meth:`_TriangulationGeometry.inserted`, :meth:`_with_site_of_queries`).
+        self._query_tree, self._geometry, self._site_of_query, base_values = self._base_state
         self._values = base_values.copy()
 
     @property
@@ -263,6 +266,7 @@ class IncrementalNaturalNeighbour:
         if insertion is None:
             insertion = self._rebuilt(old)
         self._geometry, destroyed, created = insertion
+        self._site_of_query = self._with_site_of_queries(len(self._xy) - 1)
         centres = np.vstack([old.centres[destroyed], self._geometry.centres[created]])
         radii = np.concatenate([old.radii[destroyed], self._geometry.radii[created]])
         affected = self._queries_in_circles(centres, radii)
@@ -281,14 +285,37 @@ class IncrementalNaturalNeighbour:
         """
         # add replaces the geometry and the site arrays rather than writing into them, apart
         # from a duplicate's sum and count, hence their copies.
-        saved = (self._xy, self._z_sum.copy(), self._count.copy(), self._geometry)
+        saved = (self._xy, self._z_sum.copy(), self._count.copy(), self._geometry, self._site_of_query)
         saved_values = self._values.copy()
         try:
             self.add(xy, z)
             return self._values
         finally:
-            self._xy, self._z_sum, self._count, self._geometry = saved
+            self._xy, self._z_sum, self._count, self._geometry, self._site_of_query = saved
             self._values = saved_values
+
+    def _with_site_of_queries(self, site: int) -> np.ndarray:
+        """The site each query lies on (-1: none) once ``site`` is added: a new array where it takes a query.
+
+        The rule of :meth:`_TriangulationGeometry._nearest_site`: a query takes the nearest site
+        within the tolerance, of equally near ones the lowest index, so a later site takes a
+        query only where it is strictly nearer.
+        """
+        site_xy = self._xy[site]
+        # Twice the tolerance, far above rounding, gathers every candidate; the test itself follows.
+        near = np.asarray(self._query_tree.query_ball_point(site_xy, 2.0 * DUPLICATE_TOLERANCE_M), dtype=np.int64)
+        if len(near) == 0:
+            return self._site_of_query
+        site_of_query = self._site_of_query.copy()
+        for query in near.tolist():
+            dx, dy = site_xy - self.query_xy[query]
+            squared = dx * dx + dy * dy
+            previous = site_of_query[query]
+            if np.sqrt(squared) <= DUPLICATE_TOLERANCE_M and (
+                previous < 0 or squared < _squared_distance(self._xy[previous], self.query_xy[query])
+            ):
+                site_of_query[query] = site
+        return site_of_query
 
     def _inserted(self, old: _TriangulationGeometry) -> tuple[_TriangulationGeometry, np.ndarray, np.ndarray] | None:
         """The Bowyer-Watson insertion of the last site into ``old``; None where it cannot be trusted."""
@@ -314,7 +341,15 @@ class IncrementalNaturalNeighbour:
     def _recompute(self, affected: np.ndarray) -> None:
         if len(affected):
             z = self._z_sum / self._count
-            self._values[affected] = self._geometry.interpolate(z, self.query_xy[affected], DUPLICATE_TOLERANCE_M)
+            self._values[affected] = self._geometry.interpolate(
+                z, self.query_xy[affected], DUPLICATE_TOLERANCE_M, self._site_of_query[affected]
+            )
+
+
+def _squared_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """dx^2 + dy^2 between two points (2,), as :meth:`_TriangulationGeometry._nearest_site` computes it."""
+    dx, dy = a - b
+    return float(dx * dx + dy * dy)
 
 
 def _contained(keys: np.ndarray, other: np.ndarray) -> np.ndarray:
@@ -590,19 +625,30 @@ class _TriangulationGeometry:
 
         return query_index, triangle_index, in_circle_sparse
 
-    def interpolate(self, z: np.ndarray, query_xy: np.ndarray, duplicate_tolerance_m: float) -> np.ndarray:
+    def interpolate(
+        self,
+        z: np.ndarray,
+        query_xy: np.ndarray,
+        duplicate_tolerance_m: float,
+        site_of_query: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Exact Sibson values at queries strictly inside the hull.
 
         Args:
             z: the values at the sites, (n_sites,).
             query_xy: the queries (k, 2) [m].
             duplicate_tolerance_m: a query this close to a site takes its value [m].
+            site_of_query: where the caller keeps it, the site each query lies on by that rule
+                (:meth:`_nearest_site`), -1 for none, (k,); None: searched here.
 
         Returns:
             The values, (k,).
         """
         values = np.empty(len(query_xy))
-        on_site, nearest = self._nearest_site(query_xy, duplicate_tolerance_m)
+        if site_of_query is None:
+            on_site, nearest = self._nearest_site(query_xy, duplicate_tolerance_m)
+        else:
+            on_site, nearest = site_of_query >= 0, site_of_query
         values[on_site] = z[nearest[on_site]]
         off_site = np.flatnonzero(~on_site)
         if len(off_site) == 0:

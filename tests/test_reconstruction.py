@@ -118,6 +118,38 @@ def test_incremental_surface_equals_full_recomputation():
     assert np.all(surface.values == 0.0)
 
 
+def test_incremental_contacts_on_query_points_take_their_values():
+    # The incremental surface keeps which queries lie on a site, site by site; natural_neighbour
+    # searches them afresh. Contacts exactly on queries, within the tolerance of one, and a later
+    # contact nearer to a query than an earlier one (both kept: more than the tolerance apart).
+    workspace = Workspace()
+    padding = table_prior_xy_m(workspace)
+    queries = workspace.query_xy_m
+    surface = IncrementalNaturalNeighbour(queries, padding, np.zeros(len(padding)))
+    rng = np.random.default_rng(21)
+    on_query = rng.choice(len(queries), size=12, replace=False)
+    sites = list(rng.uniform(size=(20, 2)) * workspace.high_xy_m)
+    sites += [queries[q] for q in on_query[:8]]
+    sites += [queries[q] + [0.6e-9, 0.0] for q in on_query[8:]]
+    sites += [queries[q] - [0.5e-9, 0.0] for q in on_query[8:]]
+    order = rng.permutation(len(sites) - 4)  # the nearer contacts come last
+    sites = np.array([sites[k] for k in order] + sites[-4:])
+    heights = rng.uniform(0.0, 0.04, size=len(sites))
+    predicted = surface.values_with(sites[0], heights[0]).copy()
+    assert np.all(surface.values == 0.0)
+    for k, (site, height) in enumerate(zip(sites, heights, strict=True)):
+        surface.add(site, height)
+        if k == 0:
+            np.testing.assert_array_equal(surface.values, predicted)
+    full = natural_neighbour(np.vstack([padding, sites]), np.concatenate([np.zeros(len(padding)), heights]), queries)
+    np.testing.assert_allclose(surface.values, full, atol=1e-12)
+    exactly_at = [int(np.flatnonzero(order == 20 + i)[0]) for i in range(8)]
+    np.testing.assert_array_equal(surface.values[on_query[:8]], heights[exactly_at])
+    np.testing.assert_array_equal(surface.values[on_query[8:]], heights[-4:])
+    surface.reset()
+    assert np.all(surface.values == 0.0)
+
+
 @pytest.fixture
 def rebuilds(monkeypatch):
     """The number of sites at each qhull rebuild of an incremental surface (its fallback), in order."""
