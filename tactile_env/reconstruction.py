@@ -597,20 +597,23 @@ class _TriangulationGeometry:
             gap = np.maximum(np.maximum(low - self.centres, self.centres - high), 0.0)
             reach = self.radii + 1e-6 * (scale + np.abs(self.centres).max(axis=1) + self.radii)
             near = np.flatnonzero((gap**2).sum(axis=1) <= reach**2)
-            centres = self.centres[near]
+            centres = np.take(self._circles[:, :2], near, axis=0)
             # |q - c|^2 < r^2 expanded; written out rather than as a matrix product, because a
             # (m, 2) x (2, t) product gains nothing from BLAS threads and suffers from them.
             cross_term = query_xy[:, :1] * centres[None, :, 0] + query_xy[:, 1:] * centres[None, :, 1]
-            power = (query_xy**2).sum(axis=1)[:, None] - 2.0 * cross_term + self._centre_power[near][None, :]
+            power = (query_xy**2).sum(axis=1)[:, None] - 2.0 * cross_term + np.take(self._centre_power, near)[None, :]
             # One more column, all False, for the triangles left out (and for "no triangle").
             inside = np.zeros((len(query_xy), len(near) + 1), dtype=bool)
             inside[:, :-1] = power < 0.0
             column_of_triangle = np.full(n_triangles + 1, len(near))
             column_of_triangle[near] = np.arange(len(near))
             query_index, column = np.nonzero(inside)
+            # The flat index of each pair's row, for np.take (much faster than 2-d fancy indexing).
+            row_start = (query_index * inside.shape[1])[:, None]
+            inside_flat = inside.ravel()
 
             def in_circle(triangle: np.ndarray) -> np.ndarray:
-                return inside[query_index[:, None], column_of_triangle[triangle]]
+                return np.take(inside_flat, row_start + np.take(column_of_triangle, triangle))
 
             return query_index, near[column], in_circle
         triangle_index, query_index = _points_in_circles(query_xy, self.centres, self.radii)
@@ -657,22 +660,23 @@ class _TriangulationGeometry:
         # in_cavity(neighbour): whether the neighbour across an edge (-1: none) is in the same query's cavity.
         query_index, triangle_index, in_cavity = self.cavity_pairs(queries)
         # x and y apart, as (pairs, 3) arrays: column k is vertex k, or the edge opposite it.
-        qx, qy = queries[query_index, :1], queries[query_index, 1:]
-        vertices = self.simplices[triangle_index]
-        corner_x, corner_y = self.points[vertices, 0], self.points[vertices, 1]
+        # Rows gathered by np.take, several times faster than fancy indexing here.
+        qx, qy = np.take(queries[:, 0], query_index)[:, None], np.take(queries[:, 1], query_index)[:, None]
+        topology = np.take(self._topology, triangle_index, axis=0)
+        vertices = topology[:, :3]
+        corner_x, corner_y = np.take(self.points[:, 0], vertices), np.take(self.points[:, 1], vertices)
         # X on each edge k (opposite vertex k), on the bisector of its end points a and w: the
         # circumcentre of (q, a, w) where the edge bounds the cavity, else the edge's midpoint.
         ax, ay = corner_x[:, [1, 2, 0]], corner_y[:, [1, 2, 0]]
         wx, wy = corner_x[:, [2, 0, 1]], corner_y[:, [2, 0, 1]]
-        boundary = ~in_cavity(self.neighbours[triangle_index])
+        boundary = ~in_cavity(topology[:, 3:])
         with np.errstate(divide="ignore", invalid="ignore"):  # the circumcentres of interior edges are unused
             circum_x, circum_y = _circumcentre_xy(qx, qy, ax, ay, wx, wy)
         edge_x = np.where(boundary, circum_x, 0.5 * (ax + wx))
         edge_y = np.where(boundary, circum_y, 0.5 * (ay + wy))
         # At vertex i, edge (i, i+1) lies opposite vertex i + 2 and edge (i, i+2) opposite i + 1.
-        centre = self.centres[triangle_index]
-        ux = centre[:, :1] - 0.5 * (qx + corner_x)
-        uy = centre[:, 1:] - 0.5 * (qy + corner_y)
+        ux = np.take(self._circles[:, 0], triangle_index)[:, None] - 0.5 * (qx + corner_x)
+        uy = np.take(self._circles[:, 1], triangle_index)[:, None] - 0.5 * (qy + corner_y)
         vx = edge_x[:, [1, 2, 0]] - edge_x[:, [2, 0, 1]]
         vy = edge_y[:, [1, 2, 0]] - edge_y[:, [2, 0, 1]]
         stolen_area = 0.5 * (ux * vy - uy * vx)
