@@ -37,3 +37,26 @@ $merge docs/distilled_seeds_test_family docs/distilled_test_family/results.csv.g
 for name in distilled_seeds_paper_objects distilled_seeds_test_family; do
     gzip -9 -n -f "docs/$name/results.csv"
 done
+
+# Seeds 1 and 2 of the shipped 1,000-shape recipe (train/hyperparams/distill.yml), scored on the
+# same validation episodes and benchmarked like the others, merged beside gpc and the shipped net.
+for seed in 1 2; do
+    [ -f "runs/distill1000_seed$seed/policy.pt" ] || .venv/bin/python -m train --algo distill --n-jobs 2 \
+        --seed "$seed" --out "runs/distill1000_seed$seed"
+    cp "runs/distill1000_seed$seed/policy.pt" "results/candidates/pool_seed$seed.pt"
+    cp "runs/distill1000_seed$seed/policy.json" "results/candidates/pool_seed$seed.json"
+done
+pool_candidates="learned:results/candidates/pool_seed1.pt,learned:results/candidates/pool_seed2.pt"
+$bench --objects random:1000-1009 --agents "$pool_candidates" --runs 4 --contacts 150 --jobs 2 \
+    --out results/selection_pool_seeds
+$bench --objects all --agents "$pool_candidates" "${common[@]}" --out results/pool_seeds_paper_objects
+$bench --objects "$test_family" --agents "$pool_candidates" "${common[@]}" --out results/pool_seeds_test_family
+pool_renames=(--rename learned:results/candidates/pool_seed1.pt=distilled_1000_seed1
+    learned:results/candidates/pool_seed2.pt=distilled_1000_seed2 distilled=distilled_1000_seed0)
+$merge docs/distilled_1000_seeds_paper_objects docs/distilled_paper_objects/results.csv.gz \
+    results/pool_seeds_paper_objects/results.csv "${pool_renames[@]}" --drop random gpr grid oracle ppo
+$merge docs/distilled_1000_seeds_test_family docs/distilled_test_family/results.csv.gz \
+    results/pool_seeds_test_family/results.csv "${pool_renames[@]}" --drop random gpr grid ppo
+for name in distilled_1000_seeds_paper_objects distilled_1000_seeds_test_family; do
+    gzip -9 -n -f "docs/$name/results.csv"
+done
