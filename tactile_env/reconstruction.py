@@ -2,7 +2,8 @@
 
 The paper reconstructs surfaces with MATLAB's ``scatteredInterpolant(..., 'natural')``
 (section V-A, footnote 2; Sibson 1981 [23]). This module computes the same interpolant
-exactly, in numpy/scipy only:
+exactly, with numpy and scipy (the inner loops compiled by numba, in
+:mod:`tactile_env.sibson_kernel`):
 
     f(q) = sum_a A_a(q) z_a / sum_a A_a(q),
 
@@ -44,24 +45,19 @@ Degenerate inputs
 from __future__ import annotations
 
 import hashlib
-import itertools
 import math
-from collections.abc import Callable
-from typing import TypeVar
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from tactile_env.bounded_cache import BoundedCache
-
-#: Coordinates given as floats (a few triangles, in plain Python) or as arrays (many, in numpy).
-_Number = TypeVar("_Number", float, np.ndarray)
+from tactile_env.sibson_kernel import circumcentre_offset, points_in_any_circle, sibson_dense, sibson_from_pairs
 
 DUPLICATE_TOLERANCE_M = 1e-9
-#: Base states (query tree, triangulation, values of the base sites alone) by a hash of the query
-#: grid and base sites. A process meets one per workspace, since every env and oracle of a
-#: workspace pads with the same table prior; 16 (about 0.3 MB each, mostly the 80 x 80 query
-#: grid's tree) leaves room for the few workspaces a process uses (a benchmark one, a test suite
+#: Base states (query buckets, triangulation, values of the base sites alone) by a hash of the
+#: query grid and base sites. A process meets one per workspace, since every env and oracle of a
+#: workspace pads with the same table prior; 16 (about 0.2 MB each, mostly the 80 x 80 query
+#: grid's buckets and sites) leaves room for the few workspaces a process uses (a benchmark one, a test suite
 #: a handful), while a stream of ever new workspaces can no longer grow it without bound.
 _BASE_STATE_CACHE: BoundedCache[str, tuple] = BoundedCache(16)
 
@@ -208,7 +204,7 @@ class IncrementalNaturalNeighbour:
         self.reset()
 
     def _base_state_for(self) -> tuple:
-        self._query_tree = cKDTree(self.query_xy)
+        self._query_buckets = _query_buckets(self.query_xy)
         triangulation = Delaunay(self._xy)
         self._geometry = _TriangulationGeometry.of_delaunay(triangulation)
         _, boundary_distance = _hull_boundary_interpolation(triangulation, self._base_z, self.query_xy)
@@ -218,7 +214,7 @@ class IncrementalNaturalNeighbour:
         self._site_of_query = np.where(on_site, nearest, -1)
         self._values = np.zeros(len(self.query_xy))
         self._recompute(np.arange(len(self.query_xy)))
-        return self._query_tree, self._geometry, self._site_of_query, self._values.copy()
+        return self._query_buckets, self._geometry, self._site_of_query, self._values.copy()
 
     def reset(self) -> None:
         """Forget every added site: back to the base sites only."""
@@ -228,7 +224,7 @@ class IncrementalNaturalNeighbour:
         # The cached geometry and sites of the queries are shared by every instance of this base;
         # they are never written to, since an insertion builds new arrays
         # (:meth:`_TriangulationGeometry.inserted`, :meth:`_with_site_of_queries`).
-        self._query_tree, self._geometry, self._site_of_query, base_values = self._base_state
+        self._query_buckets, self._geometry, self._site_of_query, base_values = self._base_state
         self._values = base_values.copy()
 
     @property
@@ -303,7 +299,7 @@ class IncrementalNaturalNeighbour:
         """
         site_xy = self._xy[site]
         # Twice the tolerance, far above rounding, gathers every candidate; the test itself follows.
-        near = np.asarray(self._query_tree.query_ball_point(site_xy, 2.0 * DUPLICATE_TOLERANCE_M), dtype=np.int64)
+        near = self._queries_in_circles(site_xy[None, :], np.array([2.0 * DUPLICATE_TOLERANCE_M]))
         if len(near) == 0:
             return self._site_of_query
         site_of_query = self._site_of_query.copy()
@@ -330,13 +326,20 @@ class IncrementalNaturalNeighbour:
         return new, destroyed, created
 
     def _queries_in_circles(self, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """The queries, increasing, in at least one of the circles (c, 2), (c,) [m], widened by a rounding margin."""
         if len(centres) == 0:
             return np.zeros(0, dtype=np.int64)
-        hits = self._query_tree.query_ball_point(centres, radii * (1.0 + 1e-9) + 1e-12, return_sorted=False)
-        # A mask over the queries merges the circles' hits, sorted, cheaper than np.unique's sort.
-        hit = np.zeros(len(self.query_xy), dtype=bool)
-        hit[np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64)] = True
-        return np.flatnonzero(hit)
+        buckets = self._query_buckets
+        return points_in_any_circle(
+            self.query_xy,
+            buckets.order,
+            buckets.starts,
+            buckets.low,
+            buckets.cell,
+            buckets.shape,
+            np.ascontiguousarray(centres),
+            radii * (1.0 + 1e-9) + 1e-12,
+        )
 
     def _recompute(self, affected: np.ndarray) -> None:
         if len(affected):
@@ -344,6 +347,12 @@ class IncrementalNaturalNeighbour:
             self._values[affected] = self._geometry.interpolate(
                 z, self.query_xy[affected], DUPLICATE_TOLERANCE_M, self._site_of_query[affected]
             )
+
+
+def _query_buckets(query_xy: np.ndarray) -> _Buckets:
+    """The fixed queries in buckets about two query spacings wide, for the queries in a few circles."""
+    extent = np.maximum(query_xy.max(axis=0) - query_xy.min(axis=0), 1e-300)
+    return _Buckets(query_xy, 2.0 * float(np.sqrt(extent[0] * extent[1] / len(query_xy))))
 
 
 def _squared_distance(a: np.ndarray, b: np.ndarray) -> float:
@@ -444,7 +453,7 @@ class _TriangulationGeometry:
         site = len(points) - 1
         px, py = float(points[site, 0]), float(points[site, 1])
         circles = self._circles
-        # The in-circle test of :meth:`cavity_pairs`, so that the cavity is the one a query there sees.
+        # The in-circle test of :func:`sibson_dense`, so that the cavity is the one a query there sees.
         power = (px * px + py * py) - 2.0 * (px * circles[:, 0] + py * circles[:, 1]) + circles[:, 3]
         candidates = np.flatnonzero(power < 0.0)
         candidate_list = candidates.tolist()
@@ -519,7 +528,7 @@ class _TriangulationGeometry:
             corners_by_origin = [(a, ax, ay), (b, bx, by), (site, px, py)]
             origin = max(range(3), key=lambda k: ((bp2, ap2, ab2)[k], -corners_by_origin[k][0]))
             (_, ox, oy), (_, ux, uy), (_, vx, vy) = (corners_by_origin[(origin + k) % 3] for k in range(3))
-            offset_x, offset_y = _circumcentre_offset(ox, oy, ux, uy, vx, vy)
+            offset_x, offset_y = circumcentre_offset(ox, oy, ux, uy, vx, vy)
             centre_x, centre_y = ox + offset_x, oy + offset_y
             radius = math.sqrt(offset_x * offset_x + offset_y * offset_y)
             fan_circles.append(
@@ -575,59 +584,6 @@ class _TriangulationGeometry:
         nearest = np.argmin(squared, axis=0)
         return np.sqrt(squared[nearest, np.arange(len(query_xy))]) <= tolerance_m, candidates[nearest]
 
-    def cavity_pairs(self, query_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, Callable[[np.ndarray], np.ndarray]]:
-        """All (query index, triangle index) with the query inside the triangle's circumcircle.
-
-        Pairs come query by query, each query's triangles in increasing order.
-
-        Args:
-            query_xy: the queries (m, 2).
-
-        Returns:
-            The query and triangle indices of the pairs, and the in-circle test of other triangles
-            for the pairs' queries: given triangle indices (pairs, k) (-1: none), whether each
-            pair's query lies in their circles, by the same test.
-        """
-        n_triangles = len(self.simplices)
-        if len(query_xy) * n_triangles <= 4_000_000:
-            # Only the circles that reach the queries' bounding box can hold one; the others are
-            # left out with a margin far above rounding, so the mask is that of every triangle.
-            low, high = query_xy.min(axis=0), query_xy.max(axis=0)
-            scale = float(np.max(np.abs(np.concatenate([low, high]))))
-            gap = np.maximum(np.maximum(low - self.centres, self.centres - high), 0.0)
-            reach = self.radii + 1e-6 * (scale + np.abs(self.centres).max(axis=1) + self.radii)
-            near = np.flatnonzero((gap**2).sum(axis=1) <= reach**2)
-            centres = np.take(self._circles[:, :2], near, axis=0)
-            # |q - c|^2 < r^2 expanded; written out rather than as a matrix product, because a
-            # (m, 2) x (2, t) product gains nothing from BLAS threads and suffers from them.
-            cross_term = query_xy[:, :1] * centres[None, :, 0] + query_xy[:, 1:] * centres[None, :, 1]
-            power = (query_xy**2).sum(axis=1)[:, None] - 2.0 * cross_term + np.take(self._centre_power, near)[None, :]
-            # One more column, all False, for the triangles left out (and for "no triangle").
-            inside = np.zeros((len(query_xy), len(near) + 1), dtype=bool)
-            inside[:, :-1] = power < 0.0
-            column_of_triangle = np.full(n_triangles + 1, len(near))
-            column_of_triangle[near] = np.arange(len(near))
-            query_index, column = np.nonzero(inside)
-            # The flat index of each pair's row, for np.take (much faster than 2-d fancy indexing).
-            row_start = (query_index * inside.shape[1])[:, None]
-            inside_flat = inside.ravel()
-
-            def in_circle(triangle: np.ndarray) -> np.ndarray:
-                return np.take(inside_flat, row_start + np.take(column_of_triangle, triangle))
-
-            return query_index, near[column], in_circle
-        triangle_index, query_index = _points_in_circles(query_xy, self.centres, self.radii)
-        query_xy_pairs = query_xy[query_index]
-
-        def in_circle_sparse(triangle: np.ndarray) -> np.ndarray:
-            # The test of :func:`_points_in_circles` itself, on the other triangle's circle.
-            other = np.maximum(triangle, 0)
-            dx = query_xy_pairs[:, :1] - self.centres[other, 0]
-            dy = query_xy_pairs[:, 1:] - self.centres[other, 1]
-            return (triangle >= 0) & (dx * dx + dy * dy <= self.radii[other] * self.radii[other])
-
-        return query_index, triangle_index, in_circle_sparse
-
     def interpolate(
         self,
         z: np.ndarray,
@@ -636,6 +592,10 @@ class _TriangulationGeometry:
         site_of_query: np.ndarray | None = None,
     ) -> np.ndarray:
         """Exact Sibson values at queries strictly inside the hull.
+
+        Each query's cavity is the set of triangles whose circumcircle holds it, and the stolen
+        areas are summed over its (query, triangle) pairs (module docstring); the loops are
+        compiled (:mod:`tactile_env.sibson_kernel`).
 
         Args:
             z: the values at the sites, (n_sites,).
@@ -656,33 +616,23 @@ class _TriangulationGeometry:
         off_site = np.flatnonzero(~on_site)
         if len(off_site) == 0:
             return values
-        queries = query_xy[off_site]
-        # in_cavity(neighbour): whether the neighbour across an edge (-1: none) is in the same query's cavity.
-        query_index, triangle_index, in_cavity = self.cavity_pairs(queries)
-        # x and y apart, as (pairs, 3) arrays: column k is vertex k, or the edge opposite it.
-        # Rows gathered by np.take, several times faster than fancy indexing here.
-        qx, qy = np.take(queries[:, 0], query_index)[:, None], np.take(queries[:, 1], query_index)[:, None]
-        topology = np.take(self._topology, triangle_index, axis=0)
-        vertices = topology[:, :3]
-        corner_x, corner_y = np.take(self.points[:, 0], vertices), np.take(self.points[:, 1], vertices)
-        # X on each edge k (opposite vertex k), on the bisector of its end points a and w: the
-        # circumcentre of (q, a, w) where the edge bounds the cavity, else the edge's midpoint.
-        ax, ay = corner_x[:, [1, 2, 0]], corner_y[:, [1, 2, 0]]
-        wx, wy = corner_x[:, [2, 0, 1]], corner_y[:, [2, 0, 1]]
-        boundary = ~in_cavity(topology[:, 3:])
-        with np.errstate(divide="ignore", invalid="ignore"):  # the circumcentres of interior edges are unused
-            circum_x, circum_y = _circumcentre_xy(qx, qy, ax, ay, wx, wy)
-        edge_x = np.where(boundary, circum_x, 0.5 * (ax + wx))
-        edge_y = np.where(boundary, circum_y, 0.5 * (ay + wy))
-        # At vertex i, edge (i, i+1) lies opposite vertex i + 2 and edge (i, i+2) opposite i + 1.
-        ux = np.take(self._circles[:, 0], triangle_index)[:, None] - 0.5 * (qx + corner_x)
-        uy = np.take(self._circles[:, 1], triangle_index)[:, None] - 0.5 * (qy + corner_y)
-        vx = edge_x[:, [1, 2, 0]] - edge_x[:, [2, 0, 1]]
-        vy = edge_y[:, [1, 2, 0]] - edge_y[:, [2, 0, 1]]
-        stolen_area = 0.5 * (ux * vy - uy * vx)
-        numerator = np.bincount(query_index, weights=(stolen_area * z[vertices]).sum(axis=1), minlength=len(queries))
-        denominator = np.bincount(query_index, weights=stolen_area.sum(axis=1), minlength=len(queries))
-        values[off_site] = numerator / denominator
+        queries = np.ascontiguousarray(query_xy[off_site])
+        z = np.ascontiguousarray(z, dtype=float)
+        if len(queries) * len(self.simplices) <= 4_000_000:
+            # Few enough pairs to test every query against every circle near them.
+            values[off_site] = sibson_dense(queries, self.points, self._topology, self._circles, z)
+            return values
+        # Many queries and triangles (a whole grid from scratch): the pairs from buckets, then
+        # the closed in-circle test of :func:`_points_in_circles` for the neighbours too.
+        triangle_index, query_index = _points_in_circles(queries, self.centres, self.radii)
+        neighbour = self.neighbours[triangle_index]
+        other = np.maximum(neighbour, 0)
+        dx = queries[query_index, :1] - self.centres[other, 0]
+        dy = queries[query_index, 1:] - self.centres[other, 1]
+        in_cavity = (neighbour >= 0) & (dx * dx + dy * dy <= self.radii[other] * self.radii[other])
+        values[off_site] = sibson_from_pairs(
+            queries, query_index, triangle_index, ~in_cavity, self.points, self._topology, self._circles, z
+        )
         return values
 
 
@@ -767,31 +717,10 @@ def _circumcircles(points: np.ndarray, simplices: np.ndarray) -> np.ndarray:
     origin = np.where(longest, simplices, np.iinfo(np.int64).max).argmin(axis=1)
     rows = np.arange(len(simplices))
     (ox, oy), (ux, uy), (vx, vy) = (corners[rows, (origin + k) % 3].T for k in range(3))
-    offset_x, offset_y = _circumcentre_offset(ox, oy, ux, uy, vx, vy)
+    offset_x, offset_y = circumcentre_offset(ox, oy, ux, uy, vx, vy)
     centre_x, centre_y = ox + offset_x, oy + offset_y
     radii = np.sqrt(offset_x * offset_x + offset_y * offset_y)
     return np.column_stack([centre_x, centre_y, radii, centre_x * centre_x + centre_y * centre_y - radii * radii])
-
-
-def _circumcentre_offset(ax: _Number, ay: _Number, bx: _Number, by: _Number, cx: _Number, cy: _Number) -> tuple:
-    """The circumcentre of triangles (a, b, c) less a, as (x, y), from coordinates: arrays or floats alike.
-
-    Written with elementwise operations only, so that floats (a few triangles, in plain Python)
-    and arrays give the same bits.
-    """
-    abx, aby, acx, acy = bx - ax, by - ay, cx - ax, cy - ay
-    denominator = 2.0 * (abx * acy - aby * acx)
-    ab2 = abx * abx + aby * aby
-    ac2 = acx * acx + acy * acy
-    return (acy * ab2 - aby * ac2) / denominator, (abx * ac2 - acx * ab2) / denominator
-
-
-def _circumcentre_xy(
-    ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray, cx: np.ndarray, cy: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Circumcentres (x, y) of triangles (a, b, c) given by coordinate arrays."""
-    offset_x, offset_y = _circumcentre_offset(ax, ay, bx, by, cx, cy)
-    return ax + offset_x, ay + offset_y
 
 
 def _inner_distance(triangulation: Delaunay, query_xy: np.ndarray) -> np.ndarray:
