@@ -210,6 +210,8 @@ class Finger:
         # Calibration: a press at the pad centre reads its true force (the "learned correlation").
         self._force_per_reading = 1.0 / (config.gain_per_n * self._centre_weight_sum)
         self._offsets_cells, self._pad_heights_m, _ = config.pad_envelope(self.ENVELOPE_CELL_M)
+        self._offsets_low_cells = tuple(int(v) for v in self._offsets_cells.min(axis=0))
+        self._offsets_high_cells = tuple(int(v) for v in self._offsets_cells.max(axis=0))
         self._surface_m: np.ndarray | None = None
         self._hand_xy_m = np.array([0.5 * workspace.size_x_m, 0.5 * workspace.size_y_m])
 
@@ -274,11 +276,21 @@ class Finger:
         so the first touch is at max over the pad of H(x + u, y + v) - B(u, v).
         """
         assert self._surface_m is not None, "prepare_scene() must run after the object is set"
+        surface = self._surface_m
         index = np.rint((np.asarray(xy_m) - self._origin_m) / self.ENVELOPE_CELL_M).astype(int)
-        cells = self._offsets_cells + index
-        np.clip(cells[:, 0], 0, self._surface_m.shape[0] - 1, out=cells[:, 0])
-        np.clip(cells[:, 1], 0, self._surface_m.shape[1] - 1, out=cells[:, 1])
-        return float(np.max(self._surface_m[cells[:, 0], cells[:, 1]] - self._pad_heights_m))
+        i, j = int(index[0]), int(index[1])
+        low_i, low_j = self._offsets_low_cells
+        high_i, high_j = self._offsets_high_cells
+        if i + low_i >= 0 and j + low_j >= 0 and i + high_i < surface.shape[0] and j + high_j < surface.shape[1]:
+            # The whole pad over the sampled area (the usual case): the same cells, read flat.
+            flat_offsets = self._offsets_cells[:, 0] * surface.shape[1] + self._offsets_cells[:, 1]
+            heights = surface.ravel()[flat_offsets + (i * surface.shape[1] + j)]
+        else:
+            cells = self._offsets_cells + index
+            np.clip(cells[:, 0], 0, surface.shape[0] - 1, out=cells[:, 0])
+            np.clip(cells[:, 1], 0, surface.shape[1] - 1, out=cells[:, 1])
+            heights = surface[cells[:, 0], cells[:, 1]]
+        return float(np.max(heights - self._pad_heights_m))
 
     def tap(self, waypoint_xy_m: np.ndarray) -> TapResult:
         """Run the tapping strategy at a waypoint (x, y) [m] until a contact registers."""

@@ -51,7 +51,7 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from tactile_env.bounded_cache import BoundedCache
-from tactile_env.sibson_kernel import circumcentre_offset, points_in_any_circle, sibson_dense, sibson_from_pairs
+from tactile_env.sibson_kernel import circumcentre_offset, points_in_any_circle, sibson_dense, sibson_sparse
 
 DUPLICATE_TOLERANCE_M = 1e-9
 #: Base states (query buckets, triangulation, values of the base sites alone) by a hash of the
@@ -622,16 +622,20 @@ class _TriangulationGeometry:
             # Few enough pairs to test every query against every circle near them.
             values[off_site] = sibson_dense(queries, self.points, self._topology, self._circles, z)
             return values
-        # Many queries and triangles (a whole grid from scratch): the pairs from buckets, then
-        # the closed in-circle test of :func:`_points_in_circles` for the neighbours too.
-        triangle_index, query_index = _points_in_circles(queries, self.centres, self.radii)
-        neighbour = self.neighbours[triangle_index]
-        other = np.maximum(neighbour, 0)
-        dx = queries[query_index, :1] - self.centres[other, 0]
-        dy = queries[query_index, 1:] - self.centres[other, 1]
-        in_cavity = (neighbour >= 0) & (dx * dx + dy * dy <= self.radii[other] * self.radii[other])
-        values[off_site] = sibson_from_pairs(
-            queries, query_index, triangle_index, ~in_cavity, self.points, self._topology, self._circles, z
+        # Many queries and triangles (a whole grid from scratch): each circle meets the queries
+        # of the buckets it overlaps, about one median radius wide.
+        buckets = _Buckets(queries, float(np.median(self.radii)))
+        values[off_site] = sibson_sparse(
+            queries,
+            buckets.order,
+            buckets.starts,
+            buckets.low,
+            buckets.cell,
+            buckets.shape,
+            self.points,
+            self._topology,
+            self._circles,
+            z,
         )
         return values
 

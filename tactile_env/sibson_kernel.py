@@ -180,23 +180,28 @@ def sibson_dense(
 
 
 @numba.njit(cache=True, error_model="numpy")
-def sibson_from_pairs(
+def sibson_sparse(
     query_xy: np.ndarray,
-    query_index: np.ndarray,
-    triangle_index: np.ndarray,
-    boundary: np.ndarray,
+    order: np.ndarray,
+    starts: np.ndarray,
+    low: np.ndarray,
+    cell: float,
+    shape: np.ndarray,
     points: np.ndarray,
     topology: np.ndarray,
     circles: np.ndarray,
     z: np.ndarray,
 ) -> np.ndarray:
-    """Sibson values from given (query, cavity triangle) pairs, for cavities found elsewhere.
+    """Sibson values at many queries (a whole grid): each triangle's circle meets only the queries of nearby buckets.
+
+    Here a query is in a triangle's cavity when it lies in the closed circle,
+    ``(x - cx)^2 + (y - cy)^2 <= r * r``; the triangles are visited in increasing order, so
+    each query's pairs are summed in that order.
 
     Args:
         query_xy: the queries (m, 2) [m].
-        query_index: each pair's query (p,), the pairs grouped query by query.
-        triangle_index: each pair's triangle (p,).
-        boundary: per pair (p, 3), whether the edge opposite each vertex bounds the cavity.
+        order, starts, low, cell, shape: the queries in square buckets, as
+            :func:`points_in_any_circle` takes them.
         points, topology, circles, z: as :func:`sibson_dense` takes them.
 
     Returns:
@@ -204,23 +209,44 @@ def sibson_from_pairs(
     """
     weighted_sum = np.zeros(len(query_xy))
     total_sum = np.zeros(len(query_xy))
-    for pair in range(len(query_index)):
-        q = query_index[pair]
-        weighted, total = _pair_weights(
-            query_xy[q, 0],
-            query_xy[q, 1],
-            triangle_index[pair],
-            boundary[pair, 0],
-            boundary[pair, 1],
-            boundary[pair, 2],
-            points,
-            topology,
-            circles,
-            z,
-        )
-        weighted_sum[q] += weighted
-        total_sum[q] += total
+    for triangle in range(len(topology)):
+        centre_x, centre_y, radius = circles[triangle, 0], circles[triangle, 1], circles[triangle, 2]
+        first_i = max(int(np.floor((centre_x - radius - low[0]) / cell)), 0)
+        last_i = min(int(np.floor((centre_x + radius - low[0]) / cell)), shape[0] - 1)
+        first_j = max(int(np.floor((centre_y - radius - low[1]) / cell)), 0)
+        last_j = min(int(np.floor((centre_y + radius - low[1]) / cell)), shape[1] - 1)
+        for i in range(first_i, last_i + 1):
+            for j in range(first_j, last_j + 1):
+                bucket = i * shape[1] + j
+                for position in range(starts[bucket], starts[bucket + 1]):
+                    q = order[position]
+                    qx, qy = query_xy[q, 0], query_xy[q, 1]
+                    dx, dy = qx - centre_x, qy - centre_y
+                    if dx * dx + dy * dy <= radius * radius:
+                        weighted, total = _pair_weights(
+                            qx,
+                            qy,
+                            triangle,
+                            not _in_closed_circle(qx, qy, topology[triangle, 3], circles),
+                            not _in_closed_circle(qx, qy, topology[triangle, 4], circles),
+                            not _in_closed_circle(qx, qy, topology[triangle, 5], circles),
+                            points,
+                            topology,
+                            circles,
+                            z,
+                        )
+                        weighted_sum[q] += weighted
+                        total_sum[q] += total
     return weighted_sum / total_sum
+
+
+@numba.njit(cache=True, inline="always")
+def _in_closed_circle(qx: float, qy: float, triangle: int, circles: np.ndarray) -> bool:
+    """Whether (qx, qy) lies in the closed circumcircle of ``triangle`` (-1, no triangle: never)."""
+    if triangle < 0:
+        return False
+    dx, dy = qx - circles[triangle, 0], qy - circles[triangle, 1]
+    return dx * dx + dy * dy <= circles[triangle, 2] * circles[triangle, 2]
 
 
 @numba.njit(cache=True)

@@ -87,6 +87,16 @@ _mesh_dir: tuple[int, Path] | None = None  # (owner pid, folder): a forked child
 _prepared_for_pid: int | None = None  # the process that swept and registered the exit cleanup
 
 
+#: A point or box corner (x, y, z) [m] as plain floats.
+_Vector3 = tuple[float, float, float]
+
+
+def _floats3(values: Sequence[float] | np.ndarray) -> _Vector3:
+    """(x, y, z) as plain floats."""
+    x, y, z = (float(v) for v in values)
+    return (x, y, z)
+
+
 @dataclass(frozen=True)
 class ContactPoint:
     """One closest-point pair between the fingertip and another body, world frame [m].
@@ -134,9 +144,10 @@ class Simulation:
         self._meshes_loaded = 0
         # Bounding boxes [m], (low, high): the object's in the world, the finger's in its frame,
         # and where the finger is; they let a query skip a body that is surely out of reach.
-        self._object_box_m: tuple[np.ndarray, np.ndarray] | None = None
-        self._finger_box_m = (np.zeros(3), np.zeros(3))
-        self._finger_position_m = np.zeros(3)
+        # Plain floats, since they are compared several times a tap, where numpy's overhead showed.
+        self._object_box_m: tuple[_Vector3, _Vector3] | None = None
+        self._finger_box_m: tuple[_Vector3, _Vector3] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        self._finger_position_m: _Vector3 = (0.0, 0.0, 0.0)
         _prepare_mesh_dirs_once()
         self._connect()
 
@@ -226,7 +237,7 @@ class Simulation:
         # Bullet pads shapes by a 1 mm margin by default; contacts must lie on the true surface.
         client.changeDynamics(self._bodies[OBJECT_NAME], -1, collisionMargin=0.0)
         vertices = np.asarray(vertices_m, dtype=float)
-        self._object_box_m = (vertices.min(axis=0), vertices.max(axis=0))
+        self._object_box_m = (_floats3(vertices.min(axis=0)), _floats3(vertices.max(axis=0)))
 
     def set_finger(
         self, hull_vertices_m: np.ndarray, hull_faces: np.ndarray, rgba: Sequence[float] = (0.25, 0.25, 0.3, 1.0)
@@ -247,17 +258,17 @@ class Simulation:
         )
         self._bodies["finger"] = client.createMultiBody(0.0, collision, visual, basePosition=[0.0, 0.0, 1.0])
         hull = np.asarray(hull_vertices_m, dtype=float)
-        self._finger_box_m = (hull.min(axis=0), hull.max(axis=0))
-        self._finger_position_m = np.array([0.0, 0.0, 1.0])
+        self._finger_box_m = (_floats3(hull.min(axis=0)), _floats3(hull.max(axis=0)))
+        self._finger_position_m = (0.0, 0.0, 1.0)
         client.changeDynamics(self._bodies["finger"], -1, collisionMargin=0.0)
 
     def place_finger(self, position_m: np.ndarray) -> None:
         """Put the fingertip frame's origin at ``position_m`` (3,) [m], upright."""
-        position = list(map(float, position_m))
+        position = _floats3(position_m)
         pybullet.resetBasePositionAndOrientation(
             self._bodies["finger"], position, [0, 0, 0, 1], physicsClientId=self.client_id
         )
-        self._finger_position_m = np.array(position)
+        self._finger_position_m = position
 
     def _bodies_in_reach(self, max_distance_m: float) -> list[tuple[str, int]]:
         """The object and the table, each unless it is surely farther than ``max_distance_m`` from the finger.
@@ -266,12 +277,15 @@ class Simulation:
         no pair within ``max_distance_m`` either; skipping it saves its query.
         """
         reach_m = max_distance_m + 1e-4
-        low_m = self._finger_position_m + self._finger_box_m[0]
-        high_m = self._finger_position_m + self._finger_box_m[1]
+        position_m, (finger_low_m, finger_high_m) = self._finger_position_m, self._finger_box_m
+        low_m = [p + b for p, b in zip(position_m, finger_low_m, strict=True)]
+        high_m = [p + b for p, b in zip(position_m, finger_high_m, strict=True)]
         bodies = []
         if OBJECT_NAME in self._bodies and self._object_box_m is not None:
             object_low_m, object_high_m = self._object_box_m
-            if np.all(low_m <= object_high_m + reach_m) and np.all(object_low_m <= high_m + reach_m):
+            if all(a <= b + reach_m for a, b in zip(low_m, object_high_m, strict=True)) and all(
+                a <= b + reach_m for a, b in zip(object_low_m, high_m, strict=True)
+            ):
                 bodies.append((OBJECT_NAME, self._bodies[OBJECT_NAME]))
         if low_m[2] <= reach_m:  # the table's top is the plane z = 0, under the finger
             bodies.append((TABLE_NAME, self._bodies[TABLE_NAME]))

@@ -5,22 +5,26 @@ import pytest
 from scipy.spatial import Delaunay
 
 from tactile_env.reconstruction import _Buckets, _TriangulationGeometry
-from tactile_env.sibson_kernel import circumcentre_offset, points_in_any_circle, sibson_dense, sibson_from_pairs
+from tactile_env.sibson_kernel import circumcentre_offset, points_in_any_circle, sibson_dense, sibson_sparse
 
 
-def _vectorised_sibson(geometry, z, queries):
+def _vectorised_sibson(geometry, z, queries, in_circle_test):
     """The numpy formulas of the reconstruction before its loops were compiled: every pair at once.
 
-    A pair is (query, triangle) with the query strictly inside the circle by the power test;
-    X on each edge is the circumcentre of (q, a, w) on the cavity's boundary, else the midpoint.
+    A pair is (query, triangle) with the query in the circle: strictly by the power test
+    (``"power"``, the insertions') or in the closed circle (``"closed"``, a whole grid's); X on
+    each edge is the circumcentre of (q, a, w) on the cavity's boundary, else the midpoint.
     """
-    power = (
-        (queries**2).sum(axis=1)[:, None]
-        - 2.0 * (queries[:, :1] * geometry.centres[None, :, 0] + queries[:, 1:] * geometry.centres[None, :, 1])
-        + geometry._centre_power[None, :]
-    )
+    if in_circle_test == "power":
+        cross_term = queries[:, :1] * geometry.centres[None, :, 0] + queries[:, 1:] * geometry.centres[None, :, 1]
+        power = (queries**2).sum(axis=1)[:, None] - 2.0 * cross_term + geometry._centre_power[None, :]
+        in_circle = power < 0.0
+    else:
+        dx = queries[:, :1] - geometry.centres[None, :, 0]
+        dy = queries[:, 1:] - geometry.centres[None, :, 1]
+        in_circle = dx * dx + dy * dy <= geometry.radii[None, :] * geometry.radii[None, :]
     inside = np.zeros((len(queries), len(geometry.simplices) + 1), dtype=bool)
-    inside[:, :-1] = power < 0.0
+    inside[:, :-1] = in_circle
     query_index, triangle_index = np.nonzero(inside)
     qx, qy = queries[query_index, :1], queries[query_index, 1:]
     vertices = geometry.simplices[triangle_index]
@@ -39,7 +43,7 @@ def _vectorised_sibson(geometry, z, queries):
     stolen_area = 0.5 * (ux * vy - uy * vx)
     numerator = np.bincount(query_index, weights=(stolen_area * z[vertices]).sum(axis=1), minlength=len(queries))
     denominator = np.bincount(query_index, weights=stolen_area.sum(axis=1), minlength=len(queries))
-    return numerator / denominator, query_index, triangle_index, boundary
+    return numerator / denominator
 
 
 def _sites_and_queries(seed, layout):
@@ -60,14 +64,24 @@ def _sites_and_queries(seed, layout):
 def test_compiled_sibson_equals_the_vectorised_formulas_bit_for_bit(seed, layout):
     sites, z, queries = _sites_and_queries(seed, layout)
     geometry = _TriangulationGeometry.of_delaunay(Delaunay(sites))
-    expected, query_index, triangle_index, boundary = _vectorised_sibson(geometry, z, queries)
-    assert np.all(np.isfinite(expected))
     dense = sibson_dense(queries, geometry.points, geometry._topology, geometry._circles, z)
-    from_pairs = sibson_from_pairs(
-        queries, query_index, triangle_index, boundary, geometry.points, geometry._topology, geometry._circles, z
+    buckets = _Buckets(queries, float(np.median(geometry.radii)))
+    sparse = sibson_sparse(
+        queries,
+        buckets.order,
+        buckets.starts,
+        buckets.low,
+        buckets.cell,
+        buckets.shape,
+        geometry.points,
+        geometry._topology,
+        geometry._circles,
+        z,
     )
-    np.testing.assert_array_equal(dense, expected)
-    np.testing.assert_array_equal(from_pairs, expected)
+    for values, in_circle_test in ((dense, "power"), (sparse, "closed")):
+        expected = _vectorised_sibson(geometry, z, queries, in_circle_test)
+        assert np.all(np.isfinite(expected))
+        np.testing.assert_array_equal(values, expected)
 
 
 def test_points_in_any_circle_equals_testing_every_point():
