@@ -5,8 +5,10 @@ height-field scan (``scan_object_spec(..., scan_method="height_field")``: the sh
 mesh scanned, the surface interpolated and stored) is timed, and between two scans the last
 ``--late-steps`` steps of an episode of ``--contacts`` random waypoints on a fixed object (the
 steps that bring the contacts from ``contacts - late_steps + 1`` to ``contacts``), so that both
-see the same machine. Prints the medians and their ratio, then the same for a few per-tap scans
-(the benchmark's default) and for a whole env reset to a new shape with ``scan_method="height_field"``.
+see the same machine. Prints the medians and their ratio (and the means': taps on the object
+cost several times those on the table, so the median step is the cheaper one), then the same for
+a few per-tap scans (the benchmark's default) and for a whole env reset to a new shape with
+``scan_method="height_field"``.
 
 Run: ``python benchmarks/bench_scan.py``.
 """
@@ -90,12 +92,20 @@ def main() -> None:
         scans.append(scan_ms(f"random:{FIRST_SHAPE + k}", "height_field"))
         steps += late_step_times_ms(env, 1 + k, args.contacts, args.late_steps)
     scan, step = float(np.median(scans)), float(np.median(steps))
-    print(f"height-field scan of a new procedural shape: median {scan:.1f} ms over {args.shapes} shapes")
+    scan_mean, step_mean = float(np.mean(scans)), float(np.mean(steps))
+    print(
+        f"height-field scan of a new procedural shape: median {scan:.1f} ms (mean {scan_mean:.1f}) over"
+        f" {args.shapes} shapes"
+    )
     print(
         f"env step at {args.contacts - args.late_steps + 1}-{args.contacts} contacts on {args.object}: "
-        f"median {step:.2f} ms over {len(steps)} steps ({1000.0 / step:.0f} steps/s)"
+        f"median {step:.2f} ms (mean {step_mean:.2f}) over {len(steps)} steps"
     )
-    print(f"ratio: one new-shape scan costs {scan / step:.1f} env steps")
+    # Medians are the issue's measure; the means are what a run of many scans and steps pays.
+    print(
+        f"ratio: one new-shape scan costs {scan / step:.1f} env steps by the medians"
+        f" ({scan_mean / step_mean:.1f} by the means)"
+    )
     if args.tap_scans:
         taps = [scan_ms(f"random:{FIRST_SHAPE + args.shapes + k}", "taps") for k in range(args.tap_scans)]
         tap = float(np.median(taps))
