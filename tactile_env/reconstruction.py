@@ -45,12 +45,12 @@ Degenerate inputs
 from __future__ import annotations
 
 import hashlib
-import math
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from tactile_env.bounded_cache import BoundedCache
+from tactile_env.insertion_kernel import insert_site
 from tactile_env.sibson_kernel import circumcentre_offset, points_in_any_circle, sibson_dense, sibson_sparse
 
 DUPLICATE_TOLERANCE_M = 1e-9
@@ -368,13 +368,6 @@ def _contained(keys: np.ndarray, other: np.ndarray) -> np.ndarray:
     return ordered[position] == keys
 
 
-#: A fan triangle (a, b, p) of a Bowyer-Watson insertion is trusted only where its orientation
-#: cross(b - a, p - a) exceeds this fraction of |b - a| * max(|p - a|, |p - b|) (the sine of its
-#: angle, roughly): far above the rounding of the cross product (about 1e-16 of that), so a
-#: positive sign is the true one, and far below any triangle a real contact makes.
-_FAN_ORIENTATION_EPSILON = 1e-10
-
-
 class _TriangulationGeometry:
     """Counter-clockwise simplices, neighbours and circumcircles of a Delaunay triangulation.
 
@@ -439,9 +432,8 @@ class _TriangulationGeometry:
         than the cavity has triangles (a disc with no vertex inside, which would be lost), every
         fan triangle must be counter-clockwise by a margin (the cavity star-shaped from p, which
         also keeps p off the hull), and the triangles outside must face the cavity across its
-        edges. Where a check fails the caller rebuilds with qhull. The cavity holds a few
-        triangles, so it is walked in plain Python; numpy does the in-circle test of every
-        triangle and the copies.
+        edges. Where a check fails the caller rebuilds with qhull. The loop is compiled
+        (:func:`tactile_env.insertion_kernel.insert_site`).
 
         Args:
             points: the sites (n + 1, 2) [m], this geometry's n and then the new one.
@@ -450,110 +442,10 @@ class _TriangulationGeometry:
             The new geometry, the indices of the triangles destroyed (in this geometry) and of
             those created (in the new one, the destroyed slots first); None where a check failed.
         """
-        site = len(points) - 1
-        px, py = float(points[site, 0]), float(points[site, 1])
-        circles = self._circles
-        # The in-circle test of :func:`sibson_dense`, so that the cavity is the one a query there sees.
-        power = (px * px + py * py) - 2.0 * (px * circles[:, 0] + py * circles[:, 1]) + circles[:, 3]
-        candidates = np.flatnonzero(power < 0.0)
-        candidate_list = candidates.tolist()
-        rows = self._topology[candidates]
-        corners = self.points[rows[:, :3]].tolist()
-        rows_list = rows.tolist()
-        local = {triangle: i for i, triangle in enumerate(candidate_list)}
-        # The triangle that holds p (on an edge counts) is among them: its circumcircle holds all of it.
-        start = next(
-            (
-                i
-                for i, ((ax, ay), (bx, by), (cx, cy)) in enumerate(corners)
-                if (bx - ax) * (py - ay) - (by - ay) * (px - ax) >= 0.0
-                and (cx - bx) * (py - by) - (cy - by) * (px - bx) >= 0.0
-                and (ax - cx) * (py - cy) - (ay - cy) * (px - cx) >= 0.0
-            ),
-            None,
-        )
-        if start is None:
+        found, topology, circles, destroyed, created = insert_site(points, self._topology, self._circles)
+        if not found:
             return None
-        cavity = {start}
-        frontier = [start]
-        while frontier:
-            for neighbour in rows_list[frontier.pop()][3:]:
-                j = local.get(neighbour)
-                if j is not None and j not in cavity:
-                    cavity.add(j)
-                    frontier.append(j)
-        # The boundary edges a -> b, counter-clockwise around the cavity, by a: b, the triangle
-        # outside (-1: the hull), the cavity triangle inside.
-        edge_from: dict[int, tuple[int, int, int]] = {}
-        vertex_xy: dict[int, list[float]] = {}
-        n_edges = 0
-        for i in cavity:
-            row = rows_list[i]
-            for k in range(3):
-                if local.get(row[3 + k]) not in cavity:
-                    edge_from[row[(k + 1) % 3]] = (row[(k + 2) % 3], row[3 + k], candidate_list[i])
-                    vertex_xy[row[(k + 1) % 3]] = corners[i][(k + 1) % 3]
-                    n_edges += 1
-        if n_edges != len(cavity) + 2 or len(edge_from) != n_edges:
-            return None
-        first = min(edge_from)  # a start that does not hang on the set's order
-        cycle = [first]
-        while len(cycle) <= n_edges:
-            following = edge_from[cycle[-1]][0]
-            if following == first:
-                break
-            if following not in edge_from:
-                return None
-            cycle.append(following)
-        if len(cycle) != n_edges:
-            return None
-        destroyed = sorted(candidate_list[i] for i in cavity)
-        n_triangles = len(self._topology)
-        created = [*destroyed, n_triangles, n_triangles + 1]
-        outside_list = [edge_from[a][1] for a in cycle]
-        outside_rows = self._topology[outside_list, 3:].tolist()
-        fan_topology, fan_circles, facing = [], [], []
-        for i, a in enumerate(cycle):
-            b, outside, inside = edge_from[a]
-            (ax, ay), (bx, by) = vertex_xy[a], vertex_xy[b]
-            abx, aby, apx, apy, bpx, bpy = bx - ax, by - ay, px - ax, py - ay, px - bx, py - by
-            orientation = abx * apy - aby * apx
-            ab2, ap2, bp2 = abx * abx + aby * aby, apx * apx + apy * apy, bpx * bpx + bpy * bpy
-            if not orientation > _FAN_ORIENTATION_EPSILON * math.sqrt(ab2 * max(ap2, bp2)):
-                return None
-            # Fan triangle i is (a, b, p): across b p lies fan triangle i + 1, across p a fan
-            # triangle i - 1, across a b the triangle outside.
-            fan_topology.append([a, b, site, created[(i + 1) % n_edges], created[i - 1], outside])
-            # The circle as :func:`_circumcircles` computes it, from the vertex it would choose.
-            corners_by_origin = [(a, ax, ay), (b, bx, by), (site, px, py)]
-            origin = max(range(3), key=lambda k: ((bp2, ap2, ab2)[k], -corners_by_origin[k][0]))
-            (_, ox, oy), (_, ux, uy), (_, vx, vy) = (corners_by_origin[(origin + k) % 3] for k in range(3))
-            offset_x, offset_y = circumcentre_offset(ox, oy, ux, uy, vx, vy)
-            centre_x, centre_y = ox + offset_x, oy + offset_y
-            radius = math.sqrt(offset_x * offset_x + offset_y * offset_y)
-            fan_circles.append(
-                [centre_x, centre_y, radius, centre_x * centre_x + centre_y * centre_y - radius * radius]
-            )
-            if outside >= 0:
-                if outside_rows[i].count(inside) != 1:
-                    return None
-                facing.append((outside, 3 + outside_rows[i].index(inside), created[i]))
-        new_topology = np.array(fan_topology, dtype=np.int64)
-        new_circles = np.array(fan_circles)
-        if not np.all(np.isfinite(new_circles)):
-            return None
-        topology = np.concatenate([self._topology, new_topology[-2:]])
-        topology[destroyed] = new_topology[:-2]
-        if facing:
-            facing_triangle, facing_column, fan_triangle = zip(*facing, strict=True)
-            topology[list(facing_triangle), list(facing_column)] = fan_triangle
-        circles = np.concatenate([self._circles, new_circles[-2:]])
-        circles[destroyed] = new_circles[:-2]
-        return (
-            _TriangulationGeometry(points, topology, circles),
-            np.array(destroyed, dtype=np.int64),
-            np.array(created, dtype=np.int64),
-        )
+        return _TriangulationGeometry(points, topology, circles), destroyed, created
 
     def _nearest_site(self, query_xy: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Whether each query lies within ``tolerance_m`` of a site, and that site's index, per query.

@@ -37,7 +37,7 @@ def circumcentre_offset(ax: _Number, ay: _Number, bx: _Number, by: _Number, cx: 
 
 
 # The same function compiled for floats (the TypeVar would tell mypy nothing about the dispatcher).
-_compiled_circumcentre_offset: Callable[..., tuple[float, float]] = numba.njit(cache=True, error_model="numpy")(
+compiled_circumcentre_offset: Callable[..., tuple[float, float]] = numba.njit(cache=True, error_model="numpy")(
     circumcentre_offset
 )
 
@@ -48,7 +48,7 @@ def _edge_point(
 ) -> tuple[float, float]:
     """X on the edge from a to w: the circumcentre of (q, a, w) where the edge bounds the cavity, else its midpoint."""
     if boundary:
-        offset_x, offset_y = _compiled_circumcentre_offset(qx, qy, ax, ay, wx, wy)
+        offset_x, offset_y = compiled_circumcentre_offset(qx, qy, ax, ay, wx, wy)
         return qx + offset_x, qy + offset_y
     return 0.5 * (ax + wx), 0.5 * (ay + wy)
 
