@@ -3,7 +3,7 @@ VENV ?= .venv
 PYTHON ?= python3
 PY := $(VENV)/bin/python
 
-.PHONY: install demo test test-all lint typecheck bench clean
+.PHONY: install demo test test-all lint typecheck bench explorer clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,11 @@ typecheck: install
 
 bench: install
 	$(PY) benchmarks/bench_env.py
+
+# The shipped explorer from scratch: distillation, then MaskablePPO fine-tuning (README, "Learned explorers").
+explorer: install
+	$(PY) -m train --algo distill --n-jobs 2 --out runs/distill
+	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune
 
 clean:
 	rm -rf $(VENV) results runs

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Two attempts to improve the distilled explorer (README, "Learned explorers"), each scored on the
+# validation episodes that chose it (train-family shapes random:1000-1009, 4 runs, the same
+# episodes for every agent), never on the held-out sets:
+#   1. two more DAgger rounds of its run (train/hyperparams/distill.yml, seed 0), by
+#      resuming a copy of it with --rounds 4; the run keeps the round its own validation prefers;
+#   2. MaskablePPO fine-tuning from that net, 20,000 steps (python -m train.finetune); it
+#      improved the validation score and then the held-out sets, and is the shipped `learned` now.
+# Run from the repository root after `make install`; the shipped run is trained first where
+# runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
+# the fine-tuning about 10, the scoring under a minute each.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+python=.venv/bin/python
+bench=".venv/bin/tactile-explore benchmark"
+validation=(--objects random:1000-1009 --runs 4 --contacts 150 --jobs 2)
+mkdir -p results/candidates
+[ -f runs/distill_pool/policy.pt ] || $python -m train --algo distill --n-jobs 2 --out runs/distill_pool
+if [ ! -f runs/distill_pool_4rounds/policy.pt ] || [ ! -d runs/distill_pool_4rounds/shards/round03 ]; then
+    rm -rf runs/distill_pool_4rounds
+    cp -r runs/distill_pool runs/distill_pool_4rounds
+    $python -m train --algo distill --resume --rounds 4 --n-jobs 2 --out runs/distill_pool_4rounds
+fi
+cp runs/distill_pool_4rounds/policy.pt results/candidates/extended_round2.pt
+cp runs/distill_pool_4rounds/policy.json results/candidates/extended_round2.json
+[ -f runs/finetune/finetuned.pt ] || $python -m train.finetune --init runs/distill_pool/policy.pt --out runs/finetune
+$bench "${validation[@]}" --agents learned:results/candidates/extended_round2.pt --out results/selection_extended
+$bench "${validation[@]}" --agents learned:runs/finetune/finetuned.pt --out results/selection_finetune
+# The net both started from (`learned` until the fine-tuned one was shipped) and gpc on the same
+# episodes, scored beside them; docs/explorer_selection/ holds the three results files.
+$bench "${validation[@]}" --agents learned:agents/policies/distilled_explorer.pt,gpc --out results/selection_distilled
+$python docs/selection_score.py results/selection_extended/results.csv results/selection_finetune/results.csv \
+    results/selection_distilled/results.csv
