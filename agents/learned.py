@@ -40,8 +40,12 @@ PPO_POLICY = Path(__file__).resolve().parent / "policies" / "ppo_tactile.pt"
 #: (``agents/policies/distilled_explorer.yml`` is its run's record); ``learned:agents/policies/distilled_explorer.pt``.
 DISTILLED_POLICY = Path(__file__).resolve().parent / "policies" / "distilled_explorer.pt"
 
+#: The distilled explorer fine-tuned by MaskablePPO (``python -m train.finetune``; its JSON records
+#: both trainings); ``learned:agents/policies/finetuned_explorer.pt``.
+FINETUNED_POLICY = Path(__file__).resolve().parent / "policies" / "finetuned_explorer.pt"
+
 #: The explorer shipped with the package (``learned`` without a path), a file that runs no code when loaded.
-SHIPPED_POLICY = DISTILLED_POLICY
+SHIPPED_POLICY = FINETUNED_POLICY
 
 #: What ``path`` may end with: a weights-only file (either file of the pair) or an SB3 zip.
 POLICY_SUFFIXES = (".pt", ".json", ".zip")

@@ -29,9 +29,13 @@ $bench --objects all --agents random,gpr,gpc "${common[@]}" --out results/robust
 $bench --objects all --agents random,gpr,gpc "${common[@]}" --out results/robust_random_pose \
     --env-kwargs random_pose=True
 
+# The distilled explorer, `learned` with no path until the fine-tuned one below was shipped; the
+# committed docs/unseen_meshes_benchmark and docs/distilled_* were made then, as `learned`.
+distilled="learned:agents/policies/distilled_explorer.pt"
+
 # Meshes no agent was trained or tuned on: eight meshes that ship with pybullet (pybullet_data),
 # copied into results/unseen_meshes/ and checked by SHA-256 (docs/unseen_meshes.py).
-$bench --objects "$(.venv/bin/python docs/unseen_meshes.py)" --agents random,gpr,gpc,grid,learned "${common[@]}" \
+$bench --objects "$(.venv/bin/python docs/unseen_meshes.py)" --agents "random,gpr,gpc,grid,$distilled" "${common[@]}" \
     --out results/unseen_meshes_benchmark
 
 for name in paper_benchmark all_agents_benchmark test_family_benchmark robust_fingertip robust_noise_1mm \
@@ -42,28 +46,50 @@ for name in paper_benchmark all_agents_benchmark test_family_benchmark robust_fi
     gzip -9 -n -c "results/$name/results.csv" > "docs/$name/results.csv.gz"
 done
 
-# The shipped distilled explorer (`learned` with no path) on the same seeds, merged beside the
+# The distilled explorer on the same seeds, merged beside the
 # fixed agents measured above (docs/merge_benchmarks.py checks that the seeds agree). The
 # all-agents and test-family runs above measured `learned` when it still meant the PPO policy
 # (now learned:agents/policies/ppo_tactile.pt): their `learned` rows are renamed ppo first.
 merge=".venv/bin/python docs/merge_benchmarks.py"
-$bench --objects all --agents learned "${common[@]}" --out results/distilled_alone_paper_objects
-$bench --objects "$test_family" --agents learned "${common[@]}" --out results/distilled_alone_test_family
-$bench --objects all --agents learned "${common[@]}" --out results/distilled_alone_noise_1mm \
+$bench --objects all --agents "$distilled" "${common[@]}" --out results/distilled_alone_paper_objects
+$bench --objects "$test_family" --agents "$distilled" "${common[@]}" --out results/distilled_alone_test_family
+$bench --objects all --agents "$distilled" "${common[@]}" --out results/distilled_alone_noise_1mm \
     --env-kwargs contact_noise_m=0.001
-$bench --objects all --agents learned "${common[@]}" --out results/distilled_alone_random_pose \
+$bench --objects all --agents "$distilled" "${common[@]}" --out results/distilled_alone_random_pose \
     --env-kwargs random_pose=True
 $merge results/ppo_paper_objects results/all_agents_benchmark/results.csv --rename learned=ppo \
     --drop gpr:no_border_prior gpc:no_border_prior gpc:authors_code
 $merge results/ppo_test_family results/test_family_benchmark/results.csv --rename learned=ppo
 $merge docs/distilled_paper_objects results/ppo_paper_objects/results.csv \
-    results/distilled_alone_paper_objects/results.csv --rename learned=distilled
+    results/distilled_alone_paper_objects/results.csv --rename "$distilled=distilled"
 $merge docs/distilled_test_family results/ppo_test_family/results.csv \
-    results/distilled_alone_test_family/results.csv --rename learned=distilled
+    results/distilled_alone_test_family/results.csv --rename "$distilled=distilled"
 $merge docs/distilled_noise_1mm results/robust_noise_1mm/results.csv \
-    results/distilled_alone_noise_1mm/results.csv --rename learned=distilled
+    results/distilled_alone_noise_1mm/results.csv --rename "$distilled=distilled"
 $merge docs/distilled_random_pose results/robust_random_pose/results.csv \
-    results/distilled_alone_random_pose/results.csv --rename learned=distilled
+    results/distilled_alone_random_pose/results.csv --rename "$distilled=distilled"
 for name in distilled_paper_objects distilled_test_family distilled_noise_1mm distilled_random_pose; do
+    gzip -9 -n -f "docs/$name/results.csv"
+done
+
+# The shipped explorer (`learned` with no path): the distilled one fine-tuned by MaskablePPO
+# (python -m train.finetune), on the same seeds, merged beside the fixed agents and the distilled
+# net measured above.
+$bench --objects all --agents learned "${common[@]}" --out results/finetuned_alone_paper_objects
+$bench --objects "$test_family" --agents learned "${common[@]}" --out results/finetuned_alone_test_family
+$bench --objects "$(.venv/bin/python docs/unseen_meshes.py)" --agents learned "${common[@]}" \
+    --out results/finetuned_alone_unseen_meshes
+$bench --objects all --agents learned "${common[@]}" --out results/finetuned_alone_noise_1mm \
+    --env-kwargs contact_noise_m=0.001
+$bench --objects all --agents learned "${common[@]}" --out results/finetuned_alone_random_pose \
+    --env-kwargs random_pose=True
+for name in paper_objects test_family noise_1mm random_pose; do
+    $merge "docs/finetuned_$name" "docs/distilled_$name/results.csv.gz" "results/finetuned_alone_$name/results.csv" \
+        --rename learned=finetuned
+done
+$merge docs/finetuned_unseen_meshes results/unseen_meshes_benchmark/results.csv \
+    results/finetuned_alone_unseen_meshes/results.csv --rename learned=finetuned "$distilled=distilled"
+for name in finetuned_paper_objects finetuned_test_family finetuned_unseen_meshes finetuned_noise_1mm \
+    finetuned_random_pose; do
     gzip -9 -n -f "docs/$name/results.csv"
 done

@@ -27,6 +27,7 @@ from agents.acquisition import (
 )
 from agents.learned import (
     DISTILLED_POLICY,
+    FINETUNED_POLICY,
     KIND_OF_FORMAT,
     PPO_POLICY,
     LearnedAgent,
@@ -274,12 +275,19 @@ def test_a_file_of_no_known_kind_is_refused(model_path, tmp_path):
         AcquisitionAgent(Workspace(query_grid_n=40), path=model_path).load()
 
 
-def test_the_distilled_explorer_in_the_package_is_weights_only_small_and_trained_on_the_train_family():
-    model = load_model(DISTILLED_POLICY)  # every field and the digest checked
-    assert DISTILLED_POLICY.stat().st_size <= MAX_MODEL_BYTES
-    assert policy_kind(DISTILLED_POLICY) == "distilled"
-    config = model.description["training"]["config"]
-    assert all(train_family_shape(spec) is not None for spec in expand_object_specs(config["objects"]))
-    assert not set(config["validation_objects"]) & set(expand_object_specs(config["objects"]))
-    action, _ = LearnedAgent(WORKSPACE, path=DISTILLED_POLICY, seed=0).predict(_observation(20))
+@pytest.mark.parametrize("path", [DISTILLED_POLICY, FINETUNED_POLICY], ids=["distilled", "finetuned"])
+def test_the_explorers_in_the_package_are_weights_only_small_and_trained_on_the_train_family(path):
+    model = load_model(path)  # every field and the digest checked
+    assert path.stat().st_size <= MAX_MODEL_BYTES
+    assert policy_kind(path) == "distilled"
+    training = model.description["training"]
+    config = training["config"]
+    pool = set(expand_object_specs(config["objects"]))
+    assert all(train_family_shape(spec) is not None for spec in pool)
+    assert not set(config["validation_objects"]) & pool
+    if "finetune" in training:  # fine-tuned on train-family shapes too, none of them a validation shape
+        finetune_pool = set(expand_object_specs(training["finetune"]["objects"]))
+        assert all(train_family_shape(spec) is not None for spec in finetune_pool)
+        assert not set(config["validation_objects"]) & finetune_pool
+    action, _ = LearnedAgent(WORKSPACE, path=path, seed=0).predict(_observation(20))
     assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)

@@ -24,7 +24,7 @@ from stable_baselines3 import PPO
 
 import train.features
 from agents.learned import (
-    DISTILLED_POLICY,
+    FINETUNED_POLICY,
     PPO_POLICY,
     SHIPPED_POLICY,
     LearnedAgent,
@@ -139,7 +139,7 @@ def test_a_model_saved_with_the_old_class_path_still_loads(tmp_path, monkeypatch
 def test_policy_files_are_the_files_the_learned_agent_reads(tmp_path):
     shipped = [SHIPPED_POLICY, SHIPPED_POLICY.with_suffix(".json")]
     assert policy_files(None) == shipped and all(path.is_file() for path in shipped)
-    assert LearnedAgent(Workspace()).path == SHIPPED_POLICY == DISTILLED_POLICY  # the best learned explorer
+    assert LearnedAgent(Workspace()).path == SHIPPED_POLICY == FINETUNED_POLICY  # the best learned explorer
     assert SHIPPED_POLICY.parent == REPO / "agents" / "policies"
     for given in ("runs/a/policy.pt", "runs/a/policy.json", Path("runs/a/policy.pt")):
         assert policy_files(given) == [Path("runs/a/policy.pt"), Path("runs/a/policy.json")]
