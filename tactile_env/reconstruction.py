@@ -47,11 +47,12 @@ from __future__ import annotations
 import hashlib
 
 import numpy as np
-from scipy.spatial import Delaunay, QhullError, cKDTree
+from scipy.spatial import Delaunay, QhullError
 
 from tactile_env.bounded_cache import BoundedCache
 from tactile_env.insertion_kernel import insert_site
 from tactile_env.sibson_kernel import circumcentre_offset, points_in_any_circle, sibson_dense, sibson_sparse
+from tactile_env.site_kernel import pairs_within, site_under_queries
 
 DUPLICATE_TOLERANCE_M = 1e-9
 #: Base states (query buckets, triangulation, values of the base sites alone) by a hash of the
@@ -142,7 +143,9 @@ def merge_duplicates(
     """
     if len(xy) < 2:
         return xy, z
-    pairs = cKDTree(xy).query_pairs(tolerance_m, output_type="ndarray")
+    xy_array = np.ascontiguousarray(xy, dtype=float)
+    # A sweep over the sites sorted by x, with the test of cKDTree.query_pairs.
+    pairs = pairs_within(xy_array, np.argsort(xy_array[:, 0], kind="stable"), tolerance_m)
     if len(pairs) == 0:
         return xy, z
     # Union-find over the close pairs, so chains of near-duplicates collapse to one site.
@@ -455,6 +458,14 @@ class _TriangulationGeometry:
         low, high = query_xy.min(axis=0) - 2.0 * tolerance_m, query_xy.max(axis=0) + 2.0 * tolerance_m
         candidates = np.flatnonzero(np.all((self.points >= low) & (self.points <= high), axis=1))
         if len(query_xy) * len(candidates) > 200_000:
+            # A sweep over the sites sorted by x; it leaves exact ties to the buckets below.
+            order = np.argsort(self.points[:, 0], kind="stable")
+            sites = np.ascontiguousarray(self.points, dtype=float)
+            unique, on_site, nearest = site_under_queries(
+                sites, order, np.ascontiguousarray(sites[order, 0]), np.ascontiguousarray(query_xy), tolerance_m
+            )
+            if unique:
+                return on_site, nearest
             # The sites within twice the tolerance of each query, from buckets; then the test itself.
             query, site = _points_in_circles(self.points, query_xy, np.full(len(query_xy), 2.0 * tolerance_m))
             dx, dy = self.points[site, 0] - query_xy[query, 0], self.points[site, 1] - query_xy[query, 1]
