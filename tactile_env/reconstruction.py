@@ -2,8 +2,9 @@
 
 The paper reconstructs surfaces with MATLAB's ``scatteredInterpolant(..., 'natural')``
 (section V-A, footnote 2; Sibson 1981 [23]). This module computes the same interpolant
-exactly, with numpy and scipy (the inner loops compiled by numba, in
-:mod:`tactile_env.sibson_kernel`):
+exactly, with numpy and scipy; its inner loops are compiled by numba (the cavities and stolen
+areas in :mod:`tactile_env.sibson_kernel`, the Bowyer-Watson insertion in
+:mod:`tactile_env.insertion_kernel`, the near-site lookups in :mod:`tactile_env.site_kernel`):
 
     f(q) = sum_a A_a(q) z_a / sum_a A_a(q),
 
