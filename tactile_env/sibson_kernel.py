@@ -179,6 +179,18 @@ def sibson_dense(
     return values
 
 
+@numba.njit(cache=True, inline="always")
+def _buckets_overlapped(
+    centre_x: float, centre_y: float, radius: float, low: np.ndarray, cell: float, shape: np.ndarray
+) -> tuple[int, int, int, int]:
+    """The buckets (first and last along x, then along y) a circle's bounding box overlaps, clipped to the grid."""
+    first_i = max(int(np.floor((centre_x - radius - low[0]) / cell)), 0)
+    last_i = min(int(np.floor((centre_x + radius - low[0]) / cell)), shape[0] - 1)
+    first_j = max(int(np.floor((centre_y - radius - low[1]) / cell)), 0)
+    last_j = min(int(np.floor((centre_y + radius - low[1]) / cell)), shape[1] - 1)
+    return first_i, last_i, first_j, last_j
+
+
 @numba.njit(cache=True, error_model="numpy")
 def sibson_sparse(
     query_xy: np.ndarray,
@@ -211,10 +223,7 @@ def sibson_sparse(
     total_sum = np.zeros(len(query_xy))
     for triangle in range(len(topology)):
         centre_x, centre_y, radius = circles[triangle, 0], circles[triangle, 1], circles[triangle, 2]
-        first_i = max(int(np.floor((centre_x - radius - low[0]) / cell)), 0)
-        last_i = min(int(np.floor((centre_x + radius - low[0]) / cell)), shape[0] - 1)
-        first_j = max(int(np.floor((centre_y - radius - low[1]) / cell)), 0)
-        last_j = min(int(np.floor((centre_y + radius - low[1]) / cell)), shape[1] - 1)
+        first_i, last_i, first_j, last_j = _buckets_overlapped(centre_x, centre_y, radius, low, cell, shape)
         for i in range(first_i, last_i + 1):
             for j in range(first_j, last_j + 1):
                 bucket = i * shape[1] + j
@@ -280,10 +289,7 @@ def points_in_any_circle(
     hit = np.zeros(len(points), dtype=np.bool_)
     for circle in range(len(centres)):
         centre_x, centre_y, radius = centres[circle, 0], centres[circle, 1], radii[circle]
-        first_i = max(int(np.floor((centre_x - radius - low[0]) / cell)), 0)
-        last_i = min(int(np.floor((centre_x + radius - low[0]) / cell)), shape[0] - 1)
-        first_j = max(int(np.floor((centre_y - radius - low[1]) / cell)), 0)
-        last_j = min(int(np.floor((centre_y + radius - low[1]) / cell)), shape[1] - 1)
+        first_i, last_i, first_j, last_j = _buckets_overlapped(centre_x, centre_y, radius, low, cell, shape)
         for i in range(first_i, last_i + 1):
             for j in range(first_j, last_j + 1):
                 bucket = i * shape[1] + j
