@@ -78,7 +78,11 @@ def test_actions_are_float32_in_the_action_space(name: str, preset: str | None) 
         assert ACTION_SPACE.contains(action)
 
 
-@pytest.mark.parametrize(("name", "preset"), AGENT_SPECS)
+# gpc:authors_code fits 316 prior sites and takes about 20 s here: slow (gpc itself stays in the default run).
+@pytest.mark.parametrize(
+    ("name", "preset"),
+    [pytest.param(*spec, marks=pytest.mark.slow) if spec[1] else spec for spec in AGENT_SPECS],
+)
 def test_same_seed_same_actions_and_reset_replays_them(name: str, preset: str | None) -> None:
     agent = make(name, preset, seed=7)
     first, _ = explore_box(agent, 25)

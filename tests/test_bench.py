@@ -85,6 +85,7 @@ def test_joblib_and_serial_runs_give_the_same_results(tmp_path):
     assert serial == parallel
 
 
+@pytest.mark.slow  # starting ray takes about 12 s; the optional backend, kept out of the default run
 def test_ray_backend_runs_the_same_function(tmp_path):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=1, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
