@@ -33,9 +33,10 @@ bench: install
 	$(PY) benchmarks/bench_env.py
 
 # The shipped explorer from scratch: distillation, then MaskablePPO fine-tuning (README, "Learned explorers").
+# Two torch threads for the fits and updates, where nothing else runs; the weights depend on it.
 explorer: install
-	$(PY) -m train --algo distill --n-jobs 2 --out runs/distill
-	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune
+	$(PY) -m train --algo distill --n-jobs 2 --torch-threads 2 --out runs/distill
+	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune --torch-threads 2
 
 clean:
 	rm -rf $(VENV) results runs

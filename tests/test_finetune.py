@@ -13,6 +13,7 @@ from tactile_env.cells import CellGrid
 from tactile_env.discrete_waypoints import DiscreteWaypoints
 from tactile_env.env import TactileExploreEnv
 from train import finetune
+from train.callbacks import UpdateThreads
 
 FAST = {"object": "arch", "ground_truth_spacing_m": 0.02}
 
@@ -48,11 +49,26 @@ def test_bad_arguments_are_usage_errors(tmp_path, capsys):
         (["--out", str(tmp_path / "a"), "--objects", "random-test:0"], "train-family shapes"),
         (["--out", str(tmp_path / "b"), "--resume"], "nothing to resume"),
         (["--out", str(tmp_path / "c"), "--temperature-mm", "0"], "must be positive"),
+        (["--out", str(tmp_path / "d"), "--torch-threads", "0"], "--torch-threads"),
     ]:
         with pytest.raises(SystemExit) as stopped:
             finetune.main(argv)
         assert stopped.value.code == 2
         assert message in capsys.readouterr().err
+
+
+def test_updates_run_on_their_threads_and_rollouts_on_one():
+    previous = torch.get_num_threads()
+    try:
+        switch = UpdateThreads(2)
+        switch.on_rollout_end()
+        assert torch.get_num_threads() == 2
+        switch.on_rollout_start()
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(previous)
+    with pytest.raises(ValueError, match="at least 1"):
+        UpdateThreads(0)
 
 
 @pytest.mark.slow

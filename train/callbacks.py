@@ -1,4 +1,5 @@
-"""Callbacks of a training run: stopping on SIGINT/SIGTERM, and evaluation on held-out objects."""
+"""Callbacks of a training run: stopping on SIGINT/SIGTERM, torch's threads per phase, and evaluation
+on held-out objects."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 import tactile_env
@@ -95,6 +97,40 @@ class StopOnSignal(BaseCallback):
 
 #: observation -> action (2,), e.g. ``lambda obs: model.predict(obs, deterministic=True)[0]``.
 Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
+
+
+class UpdateThreads(BaseCallback):
+    """Torch runs on one thread while the rollout is collected and on ``update_threads`` during
+    the update that follows it.
+
+    During a rollout the env workers (one process each) use the cores and the learner only runs
+    the policy on a few observations; during the update nothing else runs, and the gradient steps
+    of a convolutional net take about half the time on two threads (168 against 69-87 ms a step of
+    the acquisition net here). The rollout's thread count stays one, so what the policy samples
+    does not depend on ``update_threads``; the update's floats do (the reductions are split by
+    thread), so the run records it.
+
+    Args:
+        update_threads: torch's threads during each update (at least 1).
+    """
+
+    def __init__(self, update_threads: int) -> None:
+        super().__init__()
+        if update_threads < 1:
+            raise ValueError(f"update_threads must be at least 1, got {update_threads}")
+        self.update_threads = int(update_threads)
+
+    def _on_training_start(self) -> None:
+        torch.set_num_threads(1)
+
+    def _on_rollout_start(self) -> None:
+        torch.set_num_threads(1)
+
+    def _on_rollout_end(self) -> None:
+        torch.set_num_threads(self.update_threads)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def final_rmse_mm(policy: Policy, env: gym.Env, objects: Sequence[str], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -15,6 +15,8 @@ The run folder holds checkpoints (``checkpoints/model_<steps>_steps.zip``, one p
 Ctrl-C or SIGTERM saves one before exiting, and ``--resume`` continues from the newest), and at
 the end the fine-tuned net as a distilled-explorer pair, ``finetuned.pt`` and ``finetuned.json``
 (which ``learned:PATH`` loads), its JSON recording the init's training and this one's.
+Rollouts run torch on one thread, the updates on ``--torch-threads`` (``make explorer``: 2); the
+weights depend on the latter, so a resumed run should keep it.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from tactile_env.discrete_waypoints import DiscreteWaypoints
 from tactile_env.objects import expand_object_specs
 from tactile_env.validation import integer_argument
 from tactile_env.workspace import Workspace
-from train.callbacks import StopOnSignal
+from train.callbacks import StopOnSignal, UpdateThreads
 from train.checkpoints import CheckpointEvery, checkpoint_path, checkpoints, load_newest_readable
 from train.checkpoints import save_model as save_checkpoint
 from train.distill.config import train_family_shape
@@ -157,6 +159,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--temperature-mm", type=float, default=0.1, help="the logits are scores / this [mm]")
     parser.add_argument("--learning-rate", type=float, default=1e-4)
     parser.add_argument("--seed", type=integer_argument(0), default=0)
+    parser.add_argument(
+        "--torch-threads",
+        type=integer_argument(1, 64),
+        default=1,
+        help="torch threads of each update (rollouts use one; the weights depend on it; default 1)",
+    )
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
     parser.add_argument("--no-progress-bar", action="store_true")
     return parser
@@ -196,7 +204,11 @@ def main(argv: list[str] | None = None) -> None:
                 try:
                     model.learn(
                         total_timesteps=remaining,
-                        callback=[stop, CheckpointEvery(out, args.n_steps * args.n_envs)],
+                        callback=[
+                            stop,
+                            UpdateThreads(args.torch_threads),
+                            CheckpointEvery(out, args.n_steps * args.n_envs),
+                        ],
                         reset_num_timesteps=not args.resume,
                         progress_bar=not args.no_progress_bar,
                     )
