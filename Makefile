@@ -33,10 +33,13 @@ bench: install
 	$(PY) benchmarks/bench_env.py
 
 # The shipped explorer from scratch: distillation, then MaskablePPO fine-tuning (README, "Learned explorers").
-# Two torch threads for the fits and updates, where nothing else runs; the weights depend on it.
+# EXPLORER_TORCH_THREADS: torch's threads for the fits and updates (nothing else runs then). The
+# weights depend on it: 1 reproduces the shipped nets bit for bit (about 32 min here), 2 trains a
+# different draw of the same recipe in about 22 min.
+EXPLORER_TORCH_THREADS ?= 1
 explorer: install
-	$(PY) -m train --algo distill --n-jobs 2 --torch-threads 2 --out runs/distill
-	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune --torch-threads 2
+	$(PY) -m train --algo distill --n-jobs 2 --torch-threads $(EXPLORER_TORCH_THREADS) --out runs/distill
+	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune --torch-threads $(EXPLORER_TORCH_THREADS)
 
 clean:
 	rm -rf $(VENV) results runs

@@ -31,3 +31,36 @@ $bench "${validation[@]}" --agents learned:runs/finetune/finetuned.pt --out resu
 $bench "${validation[@]}" --agents learned:agents/policies/distilled_explorer.pt,gpc --out results/selection_distilled
 $python docs/selection_score.py results/selection_extended/results.csv results/selection_finetune/results.csv \
     results/selection_distilled/results.csv
+
+# 3. The same two commands with two torch threads for the distillation's fits and the fine-tuning's
+#    updates (`make explorer EXPLORER_TORCH_THREADS=2`): faster, and a different draw of the recipe
+#    (the weights depend on the threads). Scored on the same validation episodes, then, reported
+#    only, on the paper objects, the test family and the unseen meshes, merged beside the agents
+#    of docs/finetuned_*; the two nets, their scores and results are in docs/explorer_two_threads/.
+[ -f runs/distill_2threads/policy.pt ] ||
+    $python -m train --algo distill --n-jobs 2 --torch-threads 2 --out runs/distill_2threads
+[ -f runs/finetune_2threads/finetuned.pt ] || $python -m train.finetune --init runs/distill_2threads/policy.pt \
+    --out runs/finetune_2threads --torch-threads 2
+two=docs/explorer_two_threads
+mkdir -p "$two"
+for suffix in pt json; do
+    cp "runs/distill_2threads/policy.$suffix" "$two/distilled.$suffix"
+    cp "runs/finetune_2threads/finetuned.$suffix" "$two/finetuned.$suffix"
+done
+agents="learned:$two/distilled.pt,learned:$two/finetuned.pt"
+$bench "${validation[@]}" --agents "$agents" --out results/selection_two_threads
+$python docs/selection_score.py results/selection_two_threads/results.csv
+gzip -9 -n -c results/selection_two_threads/results.csv > "$two/validation.csv.gz"
+common=(--runs 10 --contacts 150 --jobs 2)
+test_family="random-test:0,random-test:1,random-test:2,random-test:3,random-test:4"
+$bench --objects all --agents "$agents" "${common[@]}" --out results/two_threads_paper_objects
+$bench --objects "$test_family" --agents "$agents" "${common[@]}" --out results/two_threads_test_family
+$bench --objects "$($python docs/unseen_meshes.py)" --agents "$agents" "${common[@]}" \
+    --out results/two_threads_unseen_meshes
+for name in paper_objects test_family unseen_meshes; do
+    $python docs/merge_benchmarks.py "results/two_threads_merged_$name" "docs/finetuned_$name/results.csv.gz" \
+        "results/two_threads_$name/results.csv" --rename "learned:$two/distilled.pt=distilled_two_threads" \
+        "learned:$two/finetuned.pt=finetuned_two_threads"
+    cp "results/two_threads_merged_$name/summary.md" "$two/$name.md"
+    gzip -9 -n -c "results/two_threads_$name/results.csv" > "$two/$name.csv.gz"
+done

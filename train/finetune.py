@@ -15,8 +15,8 @@ The run folder holds checkpoints (``checkpoints/model_<steps>_steps.zip``, one p
 Ctrl-C or SIGTERM saves one before exiting, and ``--resume`` continues from the newest), and at
 the end the fine-tuned net as a distilled-explorer pair, ``finetuned.pt`` and ``finetuned.json``
 (which ``learned:PATH`` loads), its JSON recording the init's training and this one's.
-Rollouts run torch on one thread, the updates on ``--torch-threads`` (``make explorer``: 2); the
-weights depend on the latter, so a resumed run should keep it.
+Rollouts run torch on one thread, the updates on ``--torch-threads`` (default 1, as the shipped
+net was trained); the weights depend on the latter, so a resumed run should keep it.
 """
 
 from __future__ import annotations
