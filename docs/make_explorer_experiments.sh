@@ -64,3 +64,23 @@ for name in paper_objects test_family unseen_meshes; do
     cp "results/two_threads_merged_$name/summary.md" "$two/$name.md"
     gzip -9 -n -c "results/two_threads_$name/results.csv" > "$two/$name.csv.gz"
 done
+
+# 4. One more two-thread distillation, seed 1 (no fine-tuning), scored and benchmarked the same way:
+#    the spread of the recipe's draws (README, "Learned explorers"). docs/explorer_two_threads/seed1_*.
+[ -f runs/distill_2threads_seed1/policy.pt ] || $python -m train --algo distill --n-jobs 2 --torch-threads 2 \
+    --seed 1 --out runs/distill_2threads_seed1
+for suffix in pt json; do
+    cp "runs/distill_2threads_seed1/policy.$suffix" "$two/seed1_distilled.$suffix"
+done
+seed1="learned:$two/seed1_distilled.pt"
+$bench "${validation[@]}" --agents "$seed1" --out results/selection_two_threads_seed1
+$python docs/selection_score.py results/selection_two_threads_seed1/results.csv
+gzip -9 -n -c results/selection_two_threads_seed1/results.csv > "$two/seed1_validation.csv.gz"
+$bench --objects all --agents "$seed1" "${common[@]}" --out results/two_threads_seed1_paper_objects
+$bench --objects "$test_family" --agents "$seed1" "${common[@]}" --out results/two_threads_seed1_test_family
+for name in paper_objects test_family; do
+    $python docs/merge_benchmarks.py "results/two_threads_seed1_merged_$name" "docs/finetuned_$name/results.csv.gz" \
+        "results/two_threads_seed1_$name/results.csv" --rename "$seed1=distilled_two_threads_seed1"
+    cp "results/two_threads_seed1_merged_$name/summary.md" "$two/seed1_$name.md"
+    gzip -9 -n -c "results/two_threads_seed1_$name/results.csv" > "$two/seed1_$name.csv.gz"
+done
