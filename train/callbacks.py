@@ -106,9 +106,9 @@ class UpdateThreads(BaseCallback):
     During a rollout the env workers (one process each) use the cores and the learner only runs
     the policy on a few observations; during the update nothing else runs, and the gradient steps
     of a convolutional net take about half the time on two threads (168 against 69-87 ms a step of
-    the acquisition net here). The rollout's thread count stays one, so what the policy samples
-    does not depend on ``update_threads``; the update's floats do (the reductions are split by
-    thread), so the run records it.
+    the acquisition net here). The rollout's thread count stays one, so a rollout's floats, given
+    the weights, do not depend on ``update_threads``; the update's floats do (the reductions are
+    split by thread), so the run records it.
 
     Args:
         update_threads: torch's threads during each update (at least 1).
