@@ -16,10 +16,12 @@ import yaml
 
 import agents
 from agents.acquisition import load_model
+from tactile_bench.runner import run_seed
 from tactile_env.cells import CellGrid
 from tactile_env.env import TactileExploreEnv
 from tactile_env.workspace import Workspace
 from train.cli import main
+from train.distill import evaluate as evaluation
 from train.distill import layout
 from train.distill.collect import load_states
 from train.distill.config import DEFAULT_CONFIG_FILE, DistillConfig, resolve
@@ -251,3 +253,18 @@ def test_the_training_curve_of_a_distill_run_has_its_rounds_and_refuses_the_sb3_
     with pytest.raises(SystemExit) as exit_info:
         plot_main([str(run_dir), "--csv", str(tmp_path / "x.csv")])
     assert exit_info.value.code == 2 and "a distill run has rounds" in capsys.readouterr().err
+
+
+def test_runs_of_every_seed_are_evaluated_on_the_benchmarks_default_episodes(monkeypatch, tmp_path):
+    config = resolve(config_file=_yaml(tmp_path / "tiny.yml", validation_runs=2), seed=3, eval_objects=("arch",))
+    seeds = []
+
+    def fake_episode(spec):
+        seeds.append((spec.object, spec.run, spec.seed))
+        return [{"rmse_mm": 1.0, "start_rmse_mm": 2.0, "decision_ms": 0.1}] * config.max_contacts
+
+    monkeypatch.setattr(evaluation, "run_episode", fake_episode)
+    rows = list(evaluation.evaluate(tmp_path / "round00.pt", config, 0, n_jobs=1))
+    expected = [("random:1000", 0), ("random:1000", 1), ("arch", 0)]
+    assert sorted(seeds) == sorted((obj, run, run_seed(0, obj, run)) for obj, run in expected)
+    assert sorted(row["seed"] for row in rows) == sorted(seed for _, _, seed in seeds)

@@ -1,9 +1,12 @@
 """The evaluation after every round: the round's explorer on the validation shapes and the held-out objects.
 
 Each episode is the benchmark's (:func:`tactile_bench.runner.run_episode` with the agent
-``learned:models/round<RR>.pt``, seeded with :func:`tactile_bench.runner.run_seed` of the run's
-seed, the object and the run index), so the figures are those ``tactile-explore benchmark --seed
-SEED`` gives for the same explorer; it reports the RMSE at :attr:`DistillConfig.report_contacts`.
+``learned:models/round<RR>.pt``, seeded with :func:`tactile_bench.runner.run_seed` of
+:data:`EVALUATION_BASE_SEED`, the object and the run index), so the figures are those
+``tactile-explore benchmark`` gives for the same explorer with its default seed; it reports the
+RMSE at :attr:`DistillConfig.report_contacts`. The episodes do not depend on the run's seed: runs
+of different seeds are scored on the same episodes, so their scores can be compared (the runs of
+seed 0, the shipped ones among them, had these episodes before).
 
 Two sets, with two uses:
 
@@ -29,6 +32,10 @@ from train.distill.config import DistillConfig
 
 VALIDATION, HELDOUT = "validation", "heldout"
 
+#: The base seed of every evaluation episode, whatever the run's seed: ``tactile-explore
+#: benchmark``'s default ``--seed``.
+EVALUATION_BASE_SEED = 0
+
 
 def _rmse_column(contacts: int) -> str:
     return f"rmse_mm_{contacts}"
@@ -41,7 +48,7 @@ def _episode(
     previous = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        seed = run_seed(config.seed, object_spec, run)
+        seed = run_seed(EVALUATION_BASE_SEED, object_spec, run)
         spec = RunSpec(
             object=object_spec,
             agent=f"learned:{model}",
