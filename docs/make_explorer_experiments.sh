@@ -6,6 +6,8 @@
 #      resuming a copy of it with --rounds 4; the run keeps the round its own validation prefers;
 #   2. MaskablePPO fine-tuning from that net, 20,000 steps (python -m train.finetune); it
 #      improved the validation score and then the held-out sets, and is the shipped `learned` now.
+# Then what the recipe's draw changes, reported beside them: 3. and 4. the same commands with two
+# torch threads (seeds 0 and 1), 5. the fine-tuning with another seed.
 # Run from the repository root after `make install`; the shipped run is trained first where
 # runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
 # the fine-tuning about 10, the scoring under a minute each.
@@ -83,4 +85,26 @@ for name in paper_objects test_family; do
         "results/two_threads_seed1_$name/results.csv" --rename "$seed1=distilled_two_threads_seed1"
     cp "results/two_threads_seed1_merged_$name/summary.md" "$two/seed1_$name.md"
     gzip -9 -n -c "results/two_threads_seed1_$name/results.csv" > "$two/seed1_$name.csv.gz"
+done
+
+# 5. The fine-tuning's seed spread: the shipped command (section 1's fine-tuning) with --seed 1 from
+#    the shipped distilled net, scored on the same validation episodes and, reported only, on the
+#    paper objects and the test family. docs/explorer_finetune_seeds/.
+[ -f runs/finetune_seed1/finetuned.pt ] || $python -m train.finetune --init agents/policies/distilled_explorer.pt \
+    --out runs/finetune_seed1 --seed 1
+seeds=docs/explorer_finetune_seeds
+mkdir -p "$seeds"
+cp runs/finetune_seed1/finetuned.pt "$seeds/seed1.pt"
+cp runs/finetune_seed1/finetuned.json "$seeds/seed1.json"
+finetune_seed1="learned:$seeds/seed1.pt"
+$bench "${validation[@]}" --agents "$finetune_seed1" --out results/selection_finetune_seed1
+$python docs/selection_score.py results/selection_finetune_seed1/results.csv
+gzip -9 -n -c results/selection_finetune_seed1/results.csv > "$seeds/seed1_validation.csv.gz"
+$bench --objects all --agents "$finetune_seed1" "${common[@]}" --out results/finetune_seed1_paper_objects
+$bench --objects "$test_family" --agents "$finetune_seed1" "${common[@]}" --out results/finetune_seed1_test_family
+for name in paper_objects test_family; do
+    $python docs/merge_benchmarks.py "results/finetune_seed1_merged_$name" "docs/finetuned_$name/results.csv.gz" \
+        "results/finetune_seed1_$name/results.csv" --rename "$finetune_seed1=finetuned_seed1"
+    cp "results/finetune_seed1_merged_$name/summary.md" "$seeds/seed1_$name.md"
+    gzip -9 -n -c "results/finetune_seed1_$name/results.csv" > "$seeds/seed1_$name.csv.gz"
 done
