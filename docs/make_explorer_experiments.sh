@@ -34,11 +34,44 @@ $bench "${validation[@]}" --agents learned:agents/policies/distilled_explorer.pt
 $python docs/selection_score.py results/selection_extended/results.csv results/selection_finetune/results.csv \
     results/selection_distilled/results.csv
 
+# Sections 3 to 5 score candidates the same way: on the validation episodes above, then, reported
+# only, on held-out sets (10 runs, the benchmark's seeds), merged beside the agents of
+# docs/finetuned_<set> (docs/merge_benchmarks.py checks the seeds).
+common=(--runs 10 --contacts 150 --jobs 2)
+test_family="random-test:0,random-test:1,random-test:2,random-test:3,random-test:4"
+
+# score_on_validation AGENTS NAME FILE: the validation score of each agent, the results kept in FILE.
+score_on_validation() {
+    $bench "${validation[@]}" --agents "$1" --out "results/$2"
+    $python docs/selection_score.py "results/$2/results.csv"
+    gzip -9 -n -c "results/$2/results.csv" > "$3"
+}
+
+# report_heldout AGENTS NAME DEST RENAMES SET...: each SET (paper_objects, test_family,
+# unseen_meshes) benchmarked into results/NAME_SET, merged (agents renamed by RENAMES, OLD=NEW
+# words) into DEST<SET>.md, the runs kept in DEST<SET>.csv.gz.
+report_heldout() {
+    local agents=$1 name=$2 dest=$3 renames=$4 set objects
+    shift 4
+    for set in "$@"; do
+        case $set in
+            paper_objects) objects=all ;;
+            test_family) objects=$test_family ;;
+            unseen_meshes) objects=$($python docs/unseen_meshes.py) ;;
+        esac
+        $bench --objects "$objects" --agents "$agents" "${common[@]}" --out "results/${name}_$set"
+        # shellcheck disable=SC2086 # one word per renaming
+        $python docs/merge_benchmarks.py "results/${name}_merged_$set" "docs/finetuned_$set/results.csv.gz" \
+            "results/${name}_$set/results.csv" --rename $renames
+        cp "results/${name}_merged_$set/summary.md" "$dest$set.md"
+        gzip -9 -n -c "results/${name}_$set/results.csv" > "$dest$set.csv.gz"
+    done
+}
+
 # 3. The same two commands with two torch threads for the distillation's fits and the fine-tuning's
 #    updates (`make explorer EXPLORER_TORCH_THREADS=2`): faster, and a different draw of the recipe
-#    (the weights depend on the threads). Scored on the same validation episodes, then, reported
-#    only, on the paper objects, the test family and the unseen meshes, merged beside the agents
-#    of docs/finetuned_*; the two nets, their scores and results are in docs/explorer_two_threads/.
+#    (the weights depend on the threads); the paper objects, the test family and the unseen meshes.
+#    The two nets, their scores and results are in docs/explorer_two_threads/.
 [ -f runs/distill_2threads/policy.pt ] ||
     $python -m train --algo distill --n-jobs 2 --torch-threads 2 --out runs/distill_2threads
 [ -f runs/finetune_2threads/finetuned.pt ] || $python -m train.finetune --init runs/distill_2threads/policy.pt \
@@ -49,62 +82,30 @@ for suffix in pt json; do
     cp "runs/distill_2threads/policy.$suffix" "$two/distilled.$suffix"
     cp "runs/finetune_2threads/finetuned.$suffix" "$two/finetuned.$suffix"
 done
-agents="learned:$two/distilled.pt,learned:$two/finetuned.pt"
-$bench "${validation[@]}" --agents "$agents" --out results/selection_two_threads
-$python docs/selection_score.py results/selection_two_threads/results.csv
-gzip -9 -n -c results/selection_two_threads/results.csv > "$two/validation.csv.gz"
-common=(--runs 10 --contacts 150 --jobs 2)
-test_family="random-test:0,random-test:1,random-test:2,random-test:3,random-test:4"
-$bench --objects all --agents "$agents" "${common[@]}" --out results/two_threads_paper_objects
-$bench --objects "$test_family" --agents "$agents" "${common[@]}" --out results/two_threads_test_family
-$bench --objects "$($python docs/unseen_meshes.py)" --agents "$agents" "${common[@]}" \
-    --out results/two_threads_unseen_meshes
-for name in paper_objects test_family unseen_meshes; do
-    $python docs/merge_benchmarks.py "results/two_threads_merged_$name" "docs/finetuned_$name/results.csv.gz" \
-        "results/two_threads_$name/results.csv" --rename "learned:$two/distilled.pt=distilled_two_threads" \
-        "learned:$two/finetuned.pt=finetuned_two_threads"
-    cp "results/two_threads_merged_$name/summary.md" "$two/$name.md"
-    gzip -9 -n -c "results/two_threads_$name/results.csv" > "$two/$name.csv.gz"
-done
+score_on_validation "learned:$two/distilled.pt,learned:$two/finetuned.pt" selection_two_threads "$two/validation.csv.gz"
+report_heldout "learned:$two/distilled.pt,learned:$two/finetuned.pt" two_threads "$two/" \
+    "learned:$two/distilled.pt=distilled_two_threads learned:$two/finetuned.pt=finetuned_two_threads" \
+    paper_objects test_family unseen_meshes
 
-# 4. One more two-thread distillation, seed 1 (no fine-tuning), scored and benchmarked the same way:
-#    the spread of the recipe's draws (README, "Learned explorers"). docs/explorer_two_threads/seed1_*.
+# 4. One more two-thread distillation, seed 1 (no fine-tuning): the spread of the recipe's draws
+#    (README, "Learned explorers"). docs/explorer_two_threads/seed1_*.
 [ -f runs/distill_2threads_seed1/policy.pt ] || $python -m train --algo distill --n-jobs 2 --torch-threads 2 \
     --seed 1 --out runs/distill_2threads_seed1
 for suffix in pt json; do
     cp "runs/distill_2threads_seed1/policy.$suffix" "$two/seed1_distilled.$suffix"
 done
-seed1="learned:$two/seed1_distilled.pt"
-$bench "${validation[@]}" --agents "$seed1" --out results/selection_two_threads_seed1
-$python docs/selection_score.py results/selection_two_threads_seed1/results.csv
-gzip -9 -n -c results/selection_two_threads_seed1/results.csv > "$two/seed1_validation.csv.gz"
-$bench --objects all --agents "$seed1" "${common[@]}" --out results/two_threads_seed1_paper_objects
-$bench --objects "$test_family" --agents "$seed1" "${common[@]}" --out results/two_threads_seed1_test_family
-for name in paper_objects test_family; do
-    $python docs/merge_benchmarks.py "results/two_threads_seed1_merged_$name" "docs/finetuned_$name/results.csv.gz" \
-        "results/two_threads_seed1_$name/results.csv" --rename "$seed1=distilled_two_threads_seed1"
-    cp "results/two_threads_seed1_merged_$name/summary.md" "$two/seed1_$name.md"
-    gzip -9 -n -c "results/two_threads_seed1_$name/results.csv" > "$two/seed1_$name.csv.gz"
-done
+score_on_validation "learned:$two/seed1_distilled.pt" selection_two_threads_seed1 "$two/seed1_validation.csv.gz"
+report_heldout "learned:$two/seed1_distilled.pt" two_threads_seed1 "$two/seed1_" \
+    "learned:$two/seed1_distilled.pt=distilled_two_threads_seed1" paper_objects test_family
 
 # 5. The fine-tuning's seed spread: the shipped command (section 1's fine-tuning) with --seed 1 from
-#    the shipped distilled net, scored on the same validation episodes and, reported only, on the
-#    paper objects and the test family. docs/explorer_finetune_seeds/.
+#    the shipped distilled net; the paper objects and the test family. docs/explorer_finetune_seeds/.
 [ -f runs/finetune_seed1/finetuned.pt ] || $python -m train.finetune --init agents/policies/distilled_explorer.pt \
     --out runs/finetune_seed1 --seed 1
 seeds=docs/explorer_finetune_seeds
 mkdir -p "$seeds"
 cp runs/finetune_seed1/finetuned.pt "$seeds/seed1.pt"
 cp runs/finetune_seed1/finetuned.json "$seeds/seed1.json"
-finetune_seed1="learned:$seeds/seed1.pt"
-$bench "${validation[@]}" --agents "$finetune_seed1" --out results/selection_finetune_seed1
-$python docs/selection_score.py results/selection_finetune_seed1/results.csv
-gzip -9 -n -c results/selection_finetune_seed1/results.csv > "$seeds/seed1_validation.csv.gz"
-$bench --objects all --agents "$finetune_seed1" "${common[@]}" --out results/finetune_seed1_paper_objects
-$bench --objects "$test_family" --agents "$finetune_seed1" "${common[@]}" --out results/finetune_seed1_test_family
-for name in paper_objects test_family; do
-    $python docs/merge_benchmarks.py "results/finetune_seed1_merged_$name" "docs/finetuned_$name/results.csv.gz" \
-        "results/finetune_seed1_$name/results.csv" --rename "$finetune_seed1=finetuned_seed1"
-    cp "results/finetune_seed1_merged_$name/summary.md" "$seeds/seed1_$name.md"
-    gzip -9 -n -c "results/finetune_seed1_$name/results.csv" > "$seeds/seed1_$name.csv.gz"
-done
+score_on_validation "learned:$seeds/seed1.pt" selection_finetune_seed1 "$seeds/seed1_validation.csv.gz"
+report_heldout "learned:$seeds/seed1.pt" finetune_seed1 "$seeds/seed1_" "learned:$seeds/seed1.pt=finetuned_seed1" \
+    paper_objects test_family
