@@ -3,8 +3,9 @@
 A tap descends vertically, so where the simulated fingertip first touches the scene depends only
 on two surfaces: the scene (the object's triangle mesh on the table, z = 0) and the lower surface
 of the fingertip's collision hull. This module computes that first touch exactly for every node
-of a grid at once, in numpy, then the press and the reported contact of the tap with the model
-the per-tap path follows whenever pybullet reports one contact point.
+of a grid at once (the loops over (feature, node) pairs compiled in :mod:`tactile_env.touch_kernel`),
+then the press and the reported contact of the tap with the model the per-tap path follows
+whenever pybullet reports one contact point.
 
 The fingertip's lower surface
 -----------------------------
@@ -86,13 +87,14 @@ from functools import cached_property
 
 import numpy as np
 
+from tactile_env import touch_kernel
 from tactile_env.finger import HULL_RINGS, HULL_SEGMENTS, TAXEL_MAX, FingerConfig
 
 #: Triangles whose normal's z component is smaller than this, relative to its length, are taken
 #: as vertical (they have no face term; their edges and vertices still count).
 VERTICAL_NORMAL_Z = 1e-9
 #: Kinds of the feature pair that touches first, in :attr:`VerticalTouch.kind`.
-TABLE, FACE, VERTEX, EDGE = 0, 1, 2, 3
+TABLE, FACE, VERTEX, EDGE = touch_kernel.TABLE, touch_kernel.FACE, touch_kernel.VERTEX, touch_kernel.EDGE
 
 
 @dataclass(frozen=True)
@@ -117,7 +119,7 @@ class PadSurface:
         return cls(finger.semi_axes_m, finger.pad_sag_m)
 
     @cached_property
-    def _sector_normals(self) -> np.ndarray:
+    def sector_normals(self) -> np.ndarray:
         """(segments, 2): m_k / cos(pi / segments), so that the gauge is max_k w . row_k."""
         mid = 2.0 * np.pi * (np.arange(self.segments) + 0.5) / self.segments
         return np.column_stack([np.cos(mid), np.sin(mid)]) / np.cos(np.pi / self.segments)
@@ -154,7 +156,7 @@ class PadSurface:
 
     def gauge(self, w_x: np.ndarray, w_y: np.ndarray) -> np.ndarray:
         """The polygonal radius s(w) of points w = (w_x, w_y): 1 on the footprint's border."""
-        normal = self._sector_normals[self.sector(w_x, w_y)]
+        normal = self.sector_normals[self.sector(w_x, w_y)]
         return w_x * normal[..., 0] + w_y * normal[..., 1]
 
     def phi(self, s: np.ndarray) -> np.ndarray:
@@ -190,16 +192,6 @@ class VerticalTouch:
     def surface_point_m(self, nodes_xy_m: np.ndarray) -> np.ndarray:
         """(n, 3): the touched point of the scene at first touch, world frame [m]."""
         return np.column_stack([nodes_xy_m, self.height_m]) + self.finger_point_m
-
-
-@dataclass(frozen=True)
-class _Candidates:
-    """Values of one kind of touch at (node, feature) pairs."""
-
-    node: np.ndarray
-    value_m: np.ndarray
-    finger_point_m: np.ndarray  # (k, 3) fingertip frame
-    feature: np.ndarray
 
 
 class _Grid:
@@ -244,6 +236,9 @@ class _Grid:
 def vertical_touch(nodes_xy_m: np.ndarray, vertices_m: np.ndarray, faces: np.ndarray, pad: PadSurface) -> VerticalTouch:
     """The exact first touch of a vertical descent at every node of a regular grid.
 
+    The face and vertex terms are offered to every node first; the edge terms then only where
+    they can beat those (module docstring). The loops are compiled (:mod:`tactile_env.touch_kernel`).
+
     Args:
         nodes_xy_m: (n, 2) the nodes, a regular grid x-major (:func:`tactile_env.workspace.scan_grid_xy_m`) [m].
         vertices_m: (nv, 3) the object mesh's vertices, world frame [m].
@@ -253,15 +248,37 @@ def vertical_touch(nodes_xy_m: np.ndarray, vertices_m: np.ndarray, faces: np.nda
     Returns:
         The first touch per node (the table z = 0 where the object is out of reach).
     """
-    nodes_xy_m = np.asarray(nodes_xy_m, dtype=float)
+    nodes_xy_m = np.ascontiguousarray(nodes_xy_m, dtype=float)
     vertices_m = np.asarray(vertices_m, dtype=float)
     faces = np.asarray(faces, dtype=np.int64)
     grid = _Grid(nodes_xy_m)
     n = len(nodes_xy_m)
-    parts = [_face_terms(grid, vertices_m, faces, pad), _vertex_terms(grid, vertices_m, faces, pad)]
-    best = _best_per_node(n, parts)
-    parts.append(_edge_terms(grid, vertices_m, faces, pad, best[0]))
-    best_m, kind, finger_point_m, feature = _best_per_node(n, parts)
+    # The best pair per node so far: its value, kind, touching point of the finger and feature.
+    best_m = np.full(n, -np.inf)
+    kind = np.full(n, TABLE, dtype=np.int64)
+    finger_point_m = np.zeros((n, 3))
+    feature = np.full(n, -1, dtype=np.int64)
+    state = (best_m, kind, finger_point_m, feature)
+    grid_arguments = (nodes_xy_m, np.array([grid.nx, grid.ny], dtype=np.int64), grid.origin_m, grid.spacing_m)
+    semi_axes = np.asarray(pad.semi_axes_m, dtype=float)
+    pad_arguments = (semi_axes, float(pad.sag_m), pad.sector_normals, pad.knots)
+    touch_kernel.offer_face_terms(
+        *grid_arguments, vertices_m, faces, np.ascontiguousarray(pad.lower_vertices_m), VERTICAL_NORMAL_Z, *state
+    )
+    touch_vertices = np.unique(faces)
+    touch_vertices = touch_vertices[vertices_m[touch_vertices, 2] > 0.0]
+    touch_kernel.offer_vertex_terms(
+        *grid_arguments, np.ascontiguousarray(vertices_m[touch_vertices]), touch_vertices, *pad_arguments, *state
+    )
+    lower_bound_m = best_m.copy()
+    touch_kernel.offer_edge_terms(
+        *grid_arguments,
+        *_edge_features(vertices_m, faces),
+        *pad_arguments,
+        np.ascontiguousarray(pad.spokes[: pad.segments // 2]),
+        lower_bound_m,
+        *state,
+    )
     on_table = ~(best_m > 0.0)
     kind[on_table] = TABLE
     finger_point_m[on_table] = 0.0
@@ -281,47 +298,6 @@ def _unit_up_normals(vertices_m: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return normal / np.linalg.norm(normal, axis=1, keepdims=True)
 
 
-def _best_per_node(n: int, parts: list[_Candidates]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per node: the largest value over the parts (-inf where none), its kind, finger point and feature."""
-    best = np.full(n, -np.inf)
-    for part in parts:
-        np.maximum.at(best, part.node, part.value_m)
-    kind = np.full(n, TABLE, dtype=np.int64)
-    finger_point_m = np.zeros((n, 3))
-    feature = np.full(n, -1, dtype=np.int64)
-    for part_kind, part in zip((FACE, VERTEX, EDGE), parts, strict=False):
-        winner = part.value_m >= best[part.node]
-        nodes = part.node[winner]
-        # Later parts overwrite earlier ones on exact ties; any winner is a first touch.
-        kind[nodes] = part_kind
-        finger_point_m[nodes] = part.finger_point_m[winner]
-        feature[nodes] = part.feature[winner]
-    return best, kind, finger_point_m, feature
-
-
-def _face_terms(grid: _Grid, vertices_m: np.ndarray, faces: np.ndarray, pad: PadSurface) -> _Candidates:
-    """A face of the mesh meets the finger vertex o* that maximises alpha . o - L(o)."""
-    p0, p1, p2 = (vertices_m[faces[:, k]] for k in range(3))
-    normal = np.cross(p1 - p0, p2 - p0)
-    length = np.linalg.norm(normal, axis=1)
-    upright = np.abs(normal[:, 2]) > VERTICAL_NORMAL_Z * np.maximum(length, 1e-300)
-    faces_index = np.flatnonzero(upright)
-    normal, p0, p1, p2 = normal[upright], p0[upright], p1[upright], p2[upright]
-    slope = -normal[:, :2] / normal[:, 2:3]  # z = p0_z + slope . (xy - p0_xy)
-    finger = pad.lower_vertices_m
-    best_vertex = np.argmax(slope[:, :1] * finger[:, 0] + slope[:, 1:] * finger[:, 1] - finger[:, 2], axis=1)
-    offset = finger[best_vertex]  # (k, 3): o* and L(o*)
-    corners = np.stack([p0[:, :2], p1[:, :2], p2[:, :2]], axis=1) - offset[:, None, :2]
-    box, node = grid.nodes_in_boxes(corners.min(axis=1), corners.max(axis=1))
-    q = grid.nodes_xy_m[node]
-    c = corners[box]
-    inside = _in_triangle(q, c[:, 0], c[:, 1], c[:, 2])
-    box, node, q = box[inside], node[inside], q[inside]
-    touch_xy = q + offset[box, :2]
-    value = p0[box, 2] + np.einsum("ij,ij->i", slope[box], touch_xy - p0[box, :2]) - offset[box, 2]
-    return _Candidates(node, value, offset[box], faces_index[box])
-
-
 def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Whether points q lie in triangles (a, b, c), borders included (either orientation)."""
     d1 = _cross2(b - a, q - a)
@@ -333,22 +309,6 @@ def _in_triangle(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> 
 
 def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-
-def _vertex_terms(grid: _Grid, vertices_m: np.ndarray, faces: np.ndarray, pad: PadSurface) -> _Candidates:
-    """A vertex of the mesh meets a face of the finger: v_z - L(v_xy - n) over the nodes in reach."""
-    index = np.unique(faces)
-    index = index[vertices_m[index, 2] > 0.0]
-    v = vertices_m[index]
-    reach = np.asarray(pad.semi_axes_m)
-    box, node = grid.nodes_in_boxes(v[:, :2] - reach, v[:, :2] + reach)
-    offset = v[box, :2] - grid.nodes_xy_m[node]
-    w = pad.scaled(offset)
-    s = pad.gauge(w[:, 0], w[:, 1])
-    keep = s <= 1.0
-    box, node, offset, s = box[keep], node[keep], offset[keep], s[keep]
-    height = pad.sag_m * pad.phi(s)
-    return _Candidates(node, v[box, 2] - height, np.column_stack([offset, height]), index[box])
 
 
 def _touchable_edges(vertices_m: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -383,99 +343,18 @@ def _touchable_edges(vertices_m: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return edges[bend < -1e-9 * scale]
 
 
-def _edge_terms(
-    grid: _Grid, vertices_m: np.ndarray, faces: np.ndarray, pad: PadSurface, lower_bound_m: np.ndarray
-) -> _Candidates:
-    """An edge of the mesh crosses an edge of the finger's lower surface (a spoke or a ring).
+def _edge_features(vertices_m: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The mesh's edges an edge term can lie on: above the table and not vertical.
 
-    Only (edge, node) pairs whose upper bound, the same edge against the smooth pad sag |w|^2 <= L,
-    beats ``lower_bound_m`` (the best face, vertex or table term there) are evaluated.
+    Returns:
+        Each edge's first end (k, 3) [m], its second end less the first (k, 3) [m], and its row in
+        :func:`_touchable_edges` (k,).
     """
     edges = _touchable_edges(vertices_m, faces)
     start, end = vertices_m[edges[:, 0]], vertices_m[edges[:, 1]]
     direction = end - start
     keep = (np.maximum(start[:, 2], end[:, 2]) > 0.0) & (np.hypot(direction[:, 0], direction[:, 1]) > 1e-12)
-    edges, start, direction = np.flatnonzero(keep), start[keep], direction[keep]
-    reach = np.asarray(pad.semi_axes_m)
-    low = np.minimum(start[:, :2], start[:, :2] + direction[:, :2]) - reach
-    high = np.maximum(start[:, :2], start[:, :2] + direction[:, :2]) + reach
-    box, node = grid.nodes_in_boxes(low, high)
-    sag = pad.sag_m
-    c = pad.scaled(start[box, :2] - grid.nodes_xy_m[node])  # w at t = 0
-    e = pad.scaled(direction[box, :2])  # dw / dt
-    dz = direction[box, 2]
-    z0 = start[box, 2]
-    # Upper bound: max over t in [0, 1] of z0 + t dz - sag |c + t e|^2 (a concave quadratic).
-    ee = np.einsum("ij,ij->i", e, e)
-    t_smooth = np.clip((dz - 2.0 * sag * np.einsum("ij,ij->i", c, e)) / (2.0 * sag * ee), 0.0, 1.0)
-    w_smooth = c + t_smooth[:, None] * e
-    bound = z0 + t_smooth * dz - sag * np.einsum("ij,ij->i", w_smooth, w_smooth)
-    # The segment's nearest approach to the pad's centre must lie within the unit disc around D.
-    t_near = np.clip(-np.einsum("ij,ij->i", c, e) / ee, 0.0, 1.0)
-    w_near = c + t_near[:, None] * e
-    promising = (bound > lower_bound_m[node]) & (np.einsum("ij,ij->i", w_near, w_near) <= 1.0)
-    box, node, c, e, dz, z0 = box[promising], node[promising], c[promising], e[promising], dz[promising], z0[promising]
-    if len(box) == 0:
-        return _Candidates(node, z0, np.zeros((0, 3)), edges[box])
-    # Rows of (segments, k) arrays below: one per sector or spoke, so that reductions run over rows.
-    normals = pad._sector_normals
-    gc = normals[:, :1] * c[:, 0] + normals[:, 1:] * c[:, 1]  # g_k(c)
-    ge = normals[:, :1] * e[:, 0] + normals[:, 1:] * e[:, 1]  # g_k(e)
-    # The part of the segment inside D: g_k(c) + t g_k(e) <= 1 for every sector k.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        limit = (1.0 - gc) / ge
-    t_low = np.maximum(np.max(np.where(ge < 0.0, limit, -np.inf), axis=0), 0.0)
-    t_high = np.minimum(np.min(np.where(ge > 0.0, limit, np.inf), axis=0), 1.0)
-    t_high[np.any((ge == 0.0) & (gc > 1.0), axis=0)] = -np.inf  # parallel to a side of D, outside it
-    inside = t_low <= t_high
-    # Samples: the ends inside D and the crossings with the spokes (where s is the radius). Two
-    # opposite spokes make one line through the centre; the sign of the radius says which.
-    lines = pad.spokes[: pad.segments // 2]
-    cross_c = c[:, 0] * lines[:, 1:] - c[:, 1] * lines[:, :1]
-    cross_e = e[:, 0] * lines[:, 1:] - e[:, 1] * lines[:, :1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_spoke = -cross_c / cross_e
-    crosses = np.isfinite(t_spoke)
-    t_spoke = np.where(crosses, t_spoke, 0.0)
-    radius = np.abs((c[:, 0] + t_spoke * e[:, 0]) * lines[:, :1] + (c[:, 1] + t_spoke * e[:, 1]) * lines[:, 1:])
-    valid = crosses & (t_spoke >= t_low) & (t_spoke <= t_high) & inside
-    v_spoke = np.where(valid, z0 + t_spoke * dz - pad.sag_m * pad.phi(np.clip(radius, 0.0, 1.0)), -np.inf)
-    t_spoke[~valid] = np.nan
-    t_ends = np.vstack([t_low, t_high])
-    w_ends_x, w_ends_y = c[:, 0] + t_ends * e[:, 0], c[:, 1] + t_ends * e[:, 1]
-    s_ends = np.clip(np.nan_to_num(pad.gauge(w_ends_x, w_ends_y)), 0.0, 1.0)
-    v_ends = np.where(inside, z0 + t_ends * dz - pad.sag_m * pad.phi(s_ends), -np.inf)
-    t_samples = np.vstack([np.where(inside, t_ends, np.nan), t_spoke])
-    v_samples = np.vstack([v_ends, v_spoke])
-    top = np.argmax(v_samples, axis=0)
-    columns = np.arange(len(top))
-    best_t, best_value = t_samples[top, columns], v_samples[top, columns]
-    # The function is concave along the segment: its maximum lies between the neighbours of the
-    # best sample, in at most two sectors, where it is linear between ring crossings.
-    t_prev = np.max(np.where(t_samples < best_t, t_samples, -np.inf), axis=0)
-    t_next = np.min(np.where(t_samples > best_t, t_samples, np.inf), axis=0)
-    interior_knots = pad.knots[1:-1, None]
-    for a_t, b_t in ((t_prev, best_t), (best_t, t_next)):
-        finite = np.isfinite(a_t) & np.isfinite(b_t)
-        middle = np.where(finite, 0.5 * (a_t + b_t), 0.0)
-        middle = np.nan_to_num(middle)
-        sector = pad.sector(c[:, 0] + middle * e[:, 0], c[:, 1] + middle * e[:, 1])
-        g_c = np.einsum("ij,ij->i", c, normals[sector])
-        g_e = np.einsum("ij,ij->i", e, normals[sector])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_ring = (interior_knots - g_c) / g_e
-        t_ring = np.where(np.isfinite(t_ring), t_ring, np.nan)
-        in_interval = (t_ring > np.minimum(a_t, b_t)) & (t_ring < np.maximum(a_t, b_t)) & finite
-        v_ring = np.where(in_interval, z0 + t_ring * dz - pad.sag_m * interior_knots**2, -np.inf)
-        k = np.argmax(v_ring, axis=0)
-        better = v_ring[k, columns] > best_value
-        best_t = np.where(better, t_ring[k, columns], best_t)
-        best_value = np.where(better, v_ring[k, columns], best_value)
-    found = np.isfinite(best_value)
-    w_best = c[found] + best_t[found, None] * e[found]
-    height = pad.sag_m * pad.phi(np.clip(pad.gauge(w_best[:, 0], w_best[:, 1]), 0.0, 1.0))
-    point = np.column_stack([w_best * np.asarray(pad.semi_axes_m), height])
-    return _Candidates(node[found], best_value[found], point, edges[box[found]])
+    return np.ascontiguousarray(start[keep]), np.ascontiguousarray(direction[keep]), np.flatnonzero(keep)
 
 
 def taxel_weights(finger: FingerConfig, local_m: np.ndarray) -> np.ndarray:
