@@ -414,7 +414,9 @@ def compute_height_field_truth(
     # doubles the time qhull takes to triangulate them. The stored contacts are not moved.
     shifted = contacts.copy()
     shifted[:, :2] += HEIGHT_FIELD_SITE_SHIFT_M * _site_shifts(len(contacts))
-    surface = reconstruct_m(workspace, shifted)
+    # The contacts come node by node, each near the one before: inserted into the table prior's
+    # triangulation they cost a third of qhull's triangulation of them all.
+    surface = reconstruct_m(workspace, shifted, insert_into_prior=True)
     return GroundTruth(grid_contacts_m=contacts, grid_on_object=on_object, surface_m=surface, spacing_m=spacing_m)
 
 

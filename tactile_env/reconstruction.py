@@ -51,7 +51,7 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
 from tactile_env.bounded_cache import BoundedCache
-from tactile_env.insertion_kernel import insert_site
+from tactile_env.insertion_kernel import insert_site, insert_sites
 from tactile_env.sibson_kernel import circumcentre_offset, points_in_any_circle, sibson_dense, sibson_sparse
 from tactile_env.site_kernel import pairs_within, site_under_queries
 
@@ -62,6 +62,9 @@ DUPLICATE_TOLERANCE_M = 1e-9
 #: grid's buckets and sites) leaves room for the few workspaces a process uses (a benchmark one, a test suite
 #: a handful), while a stream of ever new workspaces can no longer grow it without bound.
 _BASE_STATE_CACHE: BoundedCache[str, tuple] = BoundedCache(16)
+#: Triangulations of the base sites of :func:`natural_neighbour` (``base_sites``) by a hash of
+#: them: one per workspace's table prior, a few kB each.
+_BASE_TRIANGULATION_CACHE: BoundedCache[str, _TriangulationGeometry] = BoundedCache(16)
 
 
 def natural_neighbour(
@@ -70,6 +73,7 @@ def natural_neighbour(
     query_xy: np.ndarray,
     *,
     duplicate_tolerance_m: float = DUPLICATE_TOLERANCE_M,
+    base_sites: int = 0,
 ) -> np.ndarray:
     """Sibson natural-neighbour interpolation of scattered data.
 
@@ -78,39 +82,85 @@ def natural_neighbour(
         z: data values, shape (n,).
         query_xy: query points, shape (m, 2).
         duplicate_tolerance_m: sites closer than this are merged (z averaged).
+        base_sites: where positive, the first ``base_sites`` sites are a base that many calls
+            share (the table prior): their triangulation is made once per process and the other
+            sites are inserted into it in order by Bowyer-Watson (:func:`tactile_env.insertion_kernel.insert_sites`),
+            instead of qhull triangulating all of them; qhull does where an insertion fails its
+            checks (a site outside the base's hull, among others). The same Delaunay
+            triangulation, with its triangles in another order, so the values differ from
+            qhull's by rounding only; fastest where each site lies close to the one before.
 
     Returns:
         Interpolated values, shape (m,): exact Sibson inside the convex hull of the sites,
         see the module docstring for the hull's outside and for degenerate inputs.
+
+    Raises:
+        ValueError: bad shapes or non-finite values; ``base_sites`` not an integer in [0, n].
     """
     xy, z, query_xy = _validated(xy, z, query_xy)
+    if isinstance(base_sites, bool) or not isinstance(base_sites, int | np.integer) or not 0 <= base_sites <= len(xy):
+        raise ValueError(f"base_sites must be an integer in [0, {len(xy)}] (the sites given), got {base_sites!r}")
+    base_xy = xy[:base_sites]
     xy, z = merge_duplicates(xy, z, duplicate_tolerance_m)
     if len(xy) == 1:
         return np.full(len(query_xy), z[0])
-    try:
-        triangulation = Delaunay(xy)
-    except QhullError:
-        return _collinear_interpolation(xy, z, query_xy)
+    geometry = None
+    # The merge keeps each site's first occurrence in order: the base comes through unchanged
+    # unless two of its own sites merged.
+    if base_sites >= 3 and len(xy) > base_sites and np.array_equal(xy[:base_sites], base_xy):
+        geometry = _inserted_into_base(xy, base_sites)
+    if geometry is not None:
+        hull_edges = geometry.hull_edges()
+    else:
+        try:
+            triangulation = Delaunay(xy)
+        except QhullError:
+            return _collinear_interpolation(xy, z, query_xy)
+        geometry, hull_edges = _TriangulationGeometry.of_delaunay(triangulation), triangulation.convex_hull
     # Queries outside the hull, or on its boundary (where the Voronoi cell of q is unbounded
     # and Sibson's interpolant is the linear one along the hull edge), go to the boundary rule.
     # Only queries near the boundary or outside need it: the others are inside by any measure.
     scale_m = float(np.max(np.abs(xy)))
-    near = np.flatnonzero(_inner_distance(triangulation, query_xy) <= duplicate_tolerance_m + 1e-9 * scale_m)
+    near = np.flatnonzero(_inner_distance(xy, hull_edges, query_xy) <= duplicate_tolerance_m + 1e-9 * scale_m)
     inside = np.ones(len(query_xy), dtype=bool)
     values = np.zeros(len(query_xy))
     if len(near):
-        boundary_values, boundary_distance = _hull_boundary_interpolation(triangulation, z, query_xy[near])
+        boundary_values, boundary_distance = _hull_boundary_interpolation(xy, hull_edges, z, query_xy[near])
         # A query within 1e-9 of the hull is on it for the rule; farther out it is outside.
-        inside[near] = (_inner_distance(triangulation, query_xy[near]) > 0.0) & (
+        inside[near] = (_inner_distance(xy, hull_edges, query_xy[near]) > 0.0) & (
             boundary_distance > duplicate_tolerance_m
         )
         values[near] = np.where(inside[near], 0.0, boundary_values)
     inside_indices = np.flatnonzero(inside)
     if len(inside_indices):
-        values[inside_indices] = _TriangulationGeometry.of_delaunay(triangulation).interpolate(
-            z, query_xy[inside_indices], duplicate_tolerance_m
-        )
+        values[inside_indices] = geometry.interpolate(z, query_xy[inside_indices], duplicate_tolerance_m)
     return values
+
+
+def _inserted_into_base(xy: np.ndarray, base_sites: int) -> _TriangulationGeometry | None:
+    """The Delaunay triangulation of ``xy``: its first ``base_sites`` triangulated by qhull (cached), the rest inserted.
+
+    None where qhull cannot triangulate the base or an insertion fails its checks.
+    """
+    base_xy = np.ascontiguousarray(xy[:base_sites])
+    key = hashlib.sha1(base_xy.tobytes()).hexdigest()
+    base = _BASE_TRIANGULATION_CACHE.get(key)
+    if base is None:
+        try:
+            base = _TriangulationGeometry.of_delaunay(Delaunay(base_xy))
+        except QhullError:
+            return None
+        _BASE_TRIANGULATION_CACHE.put(key, base)
+    n_base = len(base.simplices)
+    capacity = n_base + 2 * (len(xy) - base_sites)
+    topology = np.empty((capacity, 6), dtype=np.int64)
+    circles = np.empty((capacity, 4))
+    topology[:n_base], circles[:n_base] = base._topology, base._circles
+    points = np.ascontiguousarray(xy, dtype=float)
+    n_triangles = insert_sites(points, base_sites, topology, circles, n_base)
+    if n_triangles < 0:
+        return None
+    return _TriangulationGeometry(points, topology[:n_triangles], circles[:n_triangles])
 
 
 def rmse_mm(surface_z_m: np.ndarray, reference_z_m: np.ndarray) -> float:
@@ -211,7 +261,9 @@ class IncrementalNaturalNeighbour:
         self._query_buckets = _query_buckets(self.query_xy)
         triangulation = Delaunay(self._xy)
         self._geometry = _TriangulationGeometry.of_delaunay(triangulation)
-        _, boundary_distance = _hull_boundary_interpolation(triangulation, self._base_z, self.query_xy)
+        _, boundary_distance = _hull_boundary_interpolation(
+            triangulation.points, triangulation.convex_hull, self._base_z, self.query_xy
+        )
         if np.any(triangulation.find_simplex(self.query_xy) < 0) or np.any(boundary_distance <= DUPLICATE_TOLERANCE_M):
             raise ValueError("every query point must lie strictly inside the convex hull of base_xy")
         on_site, nearest = self._geometry._nearest_site(self.query_xy, DUPLICATE_TOLERANCE_M)
@@ -426,6 +478,13 @@ class _TriangulationGeometry:
         base = np.int64(1 << 20)
         return (smallest * base + middle) * base + largest
 
+    def hull_edges(self) -> np.ndarray:
+        """The hull's edges (k, 2), site indices: the triangles' edges with no triangle across them."""
+        triangle, opposite = np.nonzero(self.neighbours < 0)
+        return np.column_stack(
+            [self.simplices[triangle, (opposite + 1) % 3], self.simplices[triangle, (opposite + 2) % 3]]
+        )
+
     def inserted(self, points: np.ndarray) -> tuple[_TriangulationGeometry, np.ndarray, np.ndarray] | None:
         """Bowyer-Watson insertion of the last of ``points`` (the others being this geometry's sites).
 
@@ -631,16 +690,20 @@ def _circumcircles(points: np.ndarray, simplices: np.ndarray) -> np.ndarray:
     return np.column_stack([centre_x, centre_y, radii, centre_x * centre_x + centre_y * centre_y - radii * radii])
 
 
-def _inner_distance(triangulation: Delaunay, query_xy: np.ndarray) -> np.ndarray:
+def _inner_distance(points: np.ndarray, hull_edges: np.ndarray, query_xy: np.ndarray) -> np.ndarray:
     """Signed distance (m,) of queries to the hull's boundary lines: positive inside, negative outside.
 
     Inside a convex hull, the distance to its boundary is the smallest distance to its edges' lines.
+
+    Args:
+        points: the sites (n, 2) [m].
+        hull_edges: the hull's edges (k, 2), site indices.
+        query_xy: the queries (m, 2) [m].
     """
-    edges = triangulation.convex_hull
-    start, end = triangulation.points[edges[:, 0]], triangulation.points[edges[:, 1]]
+    start, end = points[hull_edges[:, 0]], points[hull_edges[:, 1]]
     normal = np.column_stack([start[:, 1] - end[:, 1], end[:, 0] - start[:, 0]])
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-    centre = triangulation.points.mean(axis=0)
+    centre = points.mean(axis=0)
     normal *= np.where(((centre - start) * normal).sum(axis=1) < 0.0, -1.0, 1.0)[:, None]
     offset = (start * normal).sum(axis=1)
     # One row per edge, so that the minimum runs over rows.
@@ -649,11 +712,17 @@ def _inner_distance(triangulation: Delaunay, query_xy: np.ndarray) -> np.ndarray
 
 
 def _hull_boundary_interpolation(
-    triangulation: Delaunay, z: np.ndarray, query_xy: np.ndarray
+    points: np.ndarray, edges: np.ndarray, z: np.ndarray, query_xy: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Linear interpolation at the nearest point of the hull boundary, and the distance to it, each (m,)."""
-    edges = triangulation.convex_hull  # (k, 2) site indices
-    start, end = triangulation.points[edges[:, 0]], triangulation.points[edges[:, 1]]
+    """Linear interpolation at the nearest point of the hull boundary, and the distance to it, each (m,).
+
+    Args:
+        points: the sites (n, 2) [m].
+        edges: the hull's edges (k, 2), site indices.
+        z: the sites' values (n,).
+        query_xy: the queries (m, 2) [m].
+    """
+    start, end = points[edges[:, 0]], points[edges[:, 1]]
     direction = end - start
     length2 = (direction**2).sum(axis=1)
     t = ((query_xy[:, None, :] - start[None]) * direction[None]).sum(axis=2) / length2[None]

@@ -57,7 +57,7 @@ def table_prior_xy_m(
     return np.vstack([bottom, right, top, left])
 
 
-def reconstruct_m(workspace: Workspace, contacts_m: np.ndarray) -> np.ndarray:
+def reconstruct_m(workspace: Workspace, contacts_m: np.ndarray, *, insert_into_prior: bool = False) -> np.ndarray:
     """The reconstruction of the contacts with the table prior, from scratch.
 
     What a :class:`SurfaceEstimate` given the same contacts holds (to about 1e-12 m: the incremental
@@ -66,6 +66,11 @@ def reconstruct_m(workspace: Workspace, contacts_m: np.ndarray) -> np.ndarray:
     Args:
         workspace: the workspace (its query grid and table prior).
         contacts_m: the contacts (n, 3) [m].
+        insert_into_prior: insert the contacts, in order, into the prior's triangulation instead
+            of triangulating all sites with qhull (``natural_neighbour(..., base_sites=)``): the same
+            surface to rounding, faster for many contacts that each lie near the one before (a
+            scan's). Off by default, so that the per-tap benchmark surfaces stay bit for bit
+            those already stored and published.
 
     Returns:
         The surface on the query grid, (N * N,) [m].
@@ -73,7 +78,8 @@ def reconstruct_m(workspace: Workspace, contacts_m: np.ndarray) -> np.ndarray:
     prior_xy_m = table_prior_xy_m(workspace)
     sites = np.vstack([prior_xy_m, contacts_m[:, :2]])
     values = np.concatenate([np.zeros(len(prior_xy_m)), contacts_m[:, 2]])
-    return natural_neighbour(sites, values, workspace.query_xy_m)
+    base_sites = len(prior_xy_m) if insert_into_prior else 0
+    return natural_neighbour(sites, values, workspace.query_xy_m, base_sites=base_sites)
 
 
 class SurfaceEstimate:

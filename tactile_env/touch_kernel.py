@@ -34,8 +34,8 @@ _BOX_SLACK = 1e-9
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _index_range(low: float, high: float, origin: float, spacing: float, n: int) -> tuple[int, int]:
     """The first and last grid index (clipped to 0 .. n - 1) of the nodes in [low, high] along one axis."""
-    first = int(math.ceil((low - origin) / spacing - _BOX_SLACK))
-    last = int(math.floor((high - origin) / spacing + _BOX_SLACK))
+    first = math.ceil((low - origin) / spacing - _BOX_SLACK)
+    last = math.floor((high - origin) / spacing + _BOX_SLACK)
     return max(first, 0), min(last, n - 1)
 
 
@@ -58,20 +58,17 @@ def _sector(w_x: float, w_y: float, sector_normals: np.ndarray) -> int:
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _gauge(w_x: float, w_y: float, sector_normals: np.ndarray) -> float:
-    """The polygonal radius s(w) = max_k w . m_k / cos(pi / segments) (:meth:`tactile_env.vertical_tap.PadSurface.gauge`)."""
+    """The polygonal radius s(w) = max_k w . m_k / cos(pi / segments) (``PadSurface.gauge``)."""
     sector = _sector(w_x, w_y, sector_normals)
     return w_x * sector_normals[sector, 0] + w_y * sector_normals[sector, 1]
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _phi(s: float, knots: np.ndarray) -> float:
-    """The piecewise-linear interpolation of s^2 at the ring radii (:meth:`~tactile_env.vertical_tap.PadSurface.phi`)."""
+    """The piecewise-linear interpolation of s^2 at the ring radii (``PadSurface.phi``)."""
     rings = len(knots) - 1
-    band_float = math.floor(s * rings)
-    if band_float < 0.0:
-        band_float = 0.0
-    elif band_float > rings - 1:
-        band_float = rings - 1
+    band_float = float(math.floor(s * rings))
+    band_float = min(max(band_float, 0.0), float(rings - 1))
     band = int(band_float)
     r0, r1 = knots[band], knots[band + 1]
     return (r0 + r1) * s - r0 * r1
@@ -155,7 +152,8 @@ def offer_face_terms(
             value = slope_x * finger_vertices[k, 0] + slope_y * finger_vertices[k, 1] - finger_vertices[k, 2]
             if value > largest:
                 vertex, largest = k, value
-        offset_u, offset_v, offset_z = finger_vertices[vertex, 0], finger_vertices[vertex, 1], finger_vertices[vertex, 2]
+        offset_u, offset_v = finger_vertices[vertex, 0], finger_vertices[vertex, 1]
+        offset_z = finger_vertices[vertex, 2]
         ax, ay = p0[0] - offset_u, p0[1] - offset_v
         bx, by = p1[0] - offset_u, p1[1] - offset_v
         cx, cy = p2[0] - offset_u, p2[1] - offset_v
@@ -230,9 +228,8 @@ def offer_vertex_terms(
                 if not s <= 1.0:
                     continue
                 height = sag * _phi(s, knots)
-                _offer(
-                    node, vz - height, VERTEX, offset_x, offset_y, height, vertex_index[vertex], best, kind, point, feature
-                )
+                vertex_row = vertex_index[vertex]
+                _offer(node, vz - height, VERTEX, offset_x, offset_y, height, vertex_row, best, kind, point, feature)
 
 
 @numba.njit(cache=True, error_model="numpy")

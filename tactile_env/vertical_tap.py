@@ -271,13 +271,10 @@ def vertical_touch(nodes_xy_m: np.ndarray, vertices_m: np.ndarray, faces: np.nda
         *grid_arguments, np.ascontiguousarray(vertices_m[touch_vertices]), touch_vertices, *pad_arguments, *state
     )
     lower_bound_m = best_m.copy()
+    edge_start_m, edge_direction_m, edge_index = _edge_features(vertices_m, faces)
+    spoke_lines = np.ascontiguousarray(pad.spokes[: pad.segments // 2])
     touch_kernel.offer_edge_terms(
-        *grid_arguments,
-        *_edge_features(vertices_m, faces),
-        *pad_arguments,
-        np.ascontiguousarray(pad.spokes[: pad.segments // 2]),
-        lower_bound_m,
-        *state,
+        *grid_arguments, edge_start_m, edge_direction_m, edge_index, *pad_arguments, spoke_lines, lower_bound_m, *state
     )
     on_table = ~(best_m > 0.0)
     kind[on_table] = TABLE

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull, Delaunay
 
+from tactile_env import reconstruction
 from tactile_env.reconstruction import (
     DUPLICATE_TOLERANCE_M,
     IncrementalNaturalNeighbour,
+    _inserted_into_base,
     _TriangulationGeometry,
     merge_duplicates,
     natural_neighbour,
@@ -294,6 +296,75 @@ def test_the_qhull_fallback_alone_gives_the_values_of_bowyer_watson(monkeypatch)
     for site, height in zip(sites, heights, strict=True):
         rebuilt.add(site, height)
     np.testing.assert_allclose(rebuilt.values, bowyer_watson.values, atol=1e-12, rtol=0)
+
+
+@pytest.fixture
+def qhull_fallbacks(monkeypatch):
+    """How often natural_neighbour's insertion into its base sites failed and qhull triangulated instead."""
+    calls = []
+    inserted = reconstruction._inserted_into_base
+
+    def counted(xy, base_sites):
+        geometry = inserted(xy, base_sites)
+        calls.append(geometry is None)
+        return geometry
+
+    monkeypatch.setattr(reconstruction, "_inserted_into_base", counted)
+    return calls
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_sites_inserted_into_the_base_give_qhulls_triangles_and_values(seed, qhull_fallbacks):
+    workspace = Workspace()
+    padding = table_prior_xy_m(workspace)
+    rng = np.random.default_rng(seed)
+    sites = np.vstack([padding, _hard_sites(rng, workspace, padding)])
+    heights = np.concatenate([np.zeros(len(padding)), rng.uniform(0.0, 0.04, size=len(sites) - len(padding))])
+    inserted = natural_neighbour(sites, heights, workspace.query_xy_m, base_sites=len(padding))
+    np.testing.assert_allclose(inserted, natural_neighbour(sites, heights, workspace.query_xy_m), atol=1e-12, rtol=0)
+    assert qhull_fallbacks == [False]
+    merged, _ = merge_duplicates(sites, heights)
+    geometry = _inserted_into_base(merged, len(padding))
+    _assert_valid_delaunay(geometry)
+    assert len(geometry.hull_edges()) == len(padding)  # the prior's rectangle, every site of it a hull vertex
+
+
+def test_sites_in_general_position_inserted_into_the_base_give_qhulls_triangles_to_the_bit():
+    rng = np.random.default_rng(14)
+    corners = np.array([[-0.01, -0.01], [0.11, -0.01], [0.11, 0.11], [-0.01, 0.11]])
+    base = np.vstack([corners + rng.uniform(-1e-3, 1e-3, size=(4, 2)), rng.uniform(0.0, 0.1, size=(10, 2))])
+    # Sites one beside the other, as a scan's contacts come, and a few jumps across the square.
+    path = np.cumsum(rng.normal(0.0, 0.003, size=(400, 2)), axis=0) % 0.1
+    sites = np.vstack([base, path, rng.uniform(0.0, 0.1, size=(20, 2))])
+    geometry = _inserted_into_base(sites, len(base))
+    qhull = _TriangulationGeometry.of_delaunay(Delaunay(sites))
+    inserted_order, qhull_order = np.argsort(geometry.keys()), np.argsort(qhull.keys())
+    np.testing.assert_array_equal(geometry.keys()[inserted_order], qhull.keys()[qhull_order])
+    np.testing.assert_array_equal(geometry.centres[inserted_order], qhull.centres[qhull_order])
+    np.testing.assert_array_equal(geometry.radii[inserted_order], qhull.radii[qhull_order])
+    _assert_valid_delaunay(geometry)
+
+
+def test_sites_outside_the_base_fall_back_to_qhull_with_the_same_values(qhull_fallbacks):
+    workspace = Workspace()
+    padding = table_prior_xy_m(workspace)
+    rng = np.random.default_rng(15)
+    inside = rng.uniform(size=(30, 2)) * workspace.high_xy_m
+    outside = np.array([[padding[:, 0].min() - 0.002, 0.05]])
+    sites = np.vstack([padding, inside[:20], outside, inside[20:]])
+    heights = np.concatenate([np.zeros(len(padding)), rng.uniform(0.0, 0.04, size=31)])
+    queries = workspace.query_xy_m
+    np.testing.assert_array_equal(
+        natural_neighbour(sites, heights, queries, base_sites=len(padding)), natural_neighbour(sites, heights, queries)
+    )
+    assert qhull_fallbacks == [True]
+
+
+def test_base_sites_must_be_a_count_of_the_sites_given():
+    xy, z, queries = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), np.zeros(3), np.array([[0.2, 0.2]])
+    for bad in (-1, 4, 1.5, True, "3"):
+        with pytest.raises(ValueError, match=r"base_sites must be an integer in \[0, 3\]"):
+            natural_neighbour(xy, z, queries, base_sites=bad)
 
 
 def test_insertions_leave_the_shared_base_state_and_values_with_leaves_the_surface_unchanged():
