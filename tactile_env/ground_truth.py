@@ -18,8 +18,9 @@ Two scan methods (:data:`SCAN_METHODS`):
   (:meth:`tactile_env.finger.Finger.tap`), pybullet's contact queries included; about 1 s a scan.
 - ``"height_field"``: the vertical tap computed from the mesh alone
   (:func:`tactile_env.vertical_tap.scan_contacts`): the exact first touch of the fingertip's
-  collision hull, then the press and the contact of a tap that meets one contact point; a few tens
-  of milliseconds a scan, for training on many new shapes. Where pybullet reports a single contact
+  collision hull, then the press and the contact of a tap that meets one contact point; about
+  20 ms a scan (its contacts inserted into the table prior's triangulation rather than
+  triangulated by qhull), for training on many new shapes. Where pybullet reports a single contact
   point it gives the per-tap result (to 0.05 mm); elsewhere it differs, by up to a few tenths of
   a millimetre with ``contact_report="fingertip"`` (pybullet's queries miss some contacts with
   mesh edges and corners, so the per-tap finger sinks into them) and by up to several millimetres

@@ -3,9 +3,9 @@
 :mod:`tactile_env.vertical_tap` states the method (the face, vertex and edge terms of the first
 touch); this module holds the loops over the nodes of a regular grid that each mesh face, vertex
 and edge can reach. With them written as numpy arrays of (feature, node) pairs (about 22,000
-vertex pairs a procedural shape, most built only to be dropped), the scan's contacts took about
-9 ms; walked here, with the vertex pairs that cannot win skipped, about 4 ms (median of the 46
-shapes below, the press included).
+vertex pairs a procedural shape, most built only to be dropped), a scan's contacts took 8.6 ms by
+the median over the shapes below (both spacings and contact reports, the press included); walked
+here, with the vertex pairs that cannot win skipped, 3.6 to 4.5 ms.
 
 Each pair is offered to its node in the order the vectorised version listed them (faces, then
 vertices, then edges; features in order, the nodes of each feature's box x-major) and replaces
