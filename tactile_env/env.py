@@ -115,8 +115,9 @@ class TactileExploreEnv(gym.Env[dict[str, np.ndarray], np.ndarray], EzPickle):
       (:mod:`tactile_env.vertical_tap`), about 20 ms, for training on many new shapes. With
       ``"height_field"`` the finger's tap estimate is also computed from the mesh instead of
       pybullet's ray casts (about 0.3 s a new object), so that a reset to a new shape costs about
-      40 ms in all (``benchmarks/bench_scan.py``). The taps then start their search from another estimate: of 1200 taps on four objects,
-      1188 gave the same contact to 1 µm, all but one within 0.05 mm. The benchmark surface
+      40 ms in all (``benchmarks/bench_scan.py``). The taps then start their search from another
+      estimate: of 1200 taps on four objects, 1188 gave the same contact to 1 µm, all but one
+      within 0.05 mm. The benchmark surface
       differs from the default's where pybullet reports several contact points or misses one
       (measured in :mod:`tactile_env.vertical_tap`): published numbers use ``"taps"``.
     - ``image_size_px``: side of the ``rgb_array`` image, an integer in ``IMAGE_SIZE_PX_RANGE`` =

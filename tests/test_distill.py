@@ -2,6 +2,7 @@
 added, the worker count irrelevant), a fit stopped by SIGTERM and resumed, shards and configs read as untrusted,
 the objects kept apart, the selection on validation shapes only."""
 
+import itertools
 import os
 import shutil
 import signal
@@ -197,6 +198,44 @@ def test_training_validation_and_held_out_objects_are_kept_apart(tmp_path):
         resolve(config_file=_yaml(tmp_path / "d.yml", surprise=1))
     with pytest.raises(ValueError, match=r"max_contacts must be an integer in \[1, 10000\], got 20000"):
         resolve(config_file=conf, max_contacts=20000)
+
+
+def test_the_cosine_schedule_anneals_each_rounds_fit_and_a_stopped_fit_resumes_on_it(run_dir, tmp_path):
+    config = DistillConfig.from_dict(
+        {**read_config(run_dir).to_dict(), "steps_per_round": [8, 4], "learning_rate_schedule": "cosine"}
+    )
+    rates = [config.learning_rate_at(0, k) for k in range(8)]
+    assert rates[0] == config.learning_rate and rates[4] == pytest.approx(config.learning_rate / 2, rel=1e-12)
+    assert all(later < earlier for earlier, later in itertools.pairwise(rates))
+    assert config.learning_rate_at(1, 2) == pytest.approx(config.learning_rate / 2, rel=1e-12)  # restarts per round
+    constant = read_config(run_dir)
+    assert constant.learning_rate_schedule == "constant"
+    assert {constant.learning_rate_at(1, k) for k in range(5)} == {constant.learning_rate}
+    grid = CellGrid(Workspace(), config.n_cells)
+    pool, _ = load_states(config, run_dir, [(0, 0), (0, 1)])
+    seen = []
+    whole = new_fit(config)
+    assert fit_round(whole, pool, config, 0, grid, on_step=lambda: seen.append(whole.optimizer.param_groups[0]["lr"]))
+    assert seen == rates
+    stopped = new_fit(config)
+    assert fit_round(stopped, pool, config, 0, grid, should_stop=lambda: stopped.step >= 3) is None
+    resumed = load_checkpoint(save_checkpoint(tmp_path / "round00_step000003.pt", stopped), config)
+    assert fit_round(resumed, pool, config, 0, grid) is not None
+    for name, tensor in whole.net.state_dict().items():
+        torch.testing.assert_close(resumed.net.state_dict()[name], tensor, rtol=0, atol=0)
+    # And the schedule changes the weights: the constant rate's fit of the same states differs.
+    flat_config = DistillConfig.from_dict({**config.to_dict(), "learning_rate_schedule": "constant"})
+    flat = new_fit(flat_config)
+    assert fit_round(flat, pool, flat_config, 0, grid) is not None
+    assert any(not torch.equal(flat.net.state_dict()[k], v) for k, v in whole.net.state_dict().items())
+
+
+def test_a_run_made_before_the_schedule_was_a_field_reads_as_a_constant_rate(run_dir):
+    data = read_config(run_dir).to_dict()
+    del data["learning_rate_schedule"]
+    assert DistillConfig.from_dict(data).learning_rate_schedule == "constant"
+    with pytest.raises(ValueError, match="learning_rate_schedule"):
+        DistillConfig.from_dict({**data, "learning_rate_schedule": "linear"})
 
 
 @pytest.mark.parametrize(

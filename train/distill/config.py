@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -29,7 +30,7 @@ import numpy as np
 
 from tactile_env.env import MAX_CONTACTS_LIMIT
 from tactile_env.objects import expand_object_specs
-from tactile_env.validation import check_bool, check_integer, check_number
+from tactile_env.validation import check_bool, check_choice, check_integer, check_number
 from tactile_env.workspace import Workspace
 from train.config import DEFAULT_EVAL_OBJECTS, HYPERPARAMS_DIR, load_hyperparams
 
@@ -58,6 +59,8 @@ _COLLECTION_FIELDS = (
     "env_kwargs",
 )
 _TRAIN_SHAPE = re.compile(r"random:(?:train:)?(\d+)")
+#: How the learning rate runs through a round's fit (:attr:`DistillConfig.learning_rate_schedule`).
+LEARNING_RATE_SCHEDULES = ("constant", "cosine")
 #: The independent random streams of a run, each keyed further by round and index (:func:`run_generator`).
 STREAMS = {"episode": 0, "split": 1, "batch": 2}
 
@@ -118,7 +121,10 @@ class DistillConfig:
         distance_scale_cells: the divisor of input channel 2 [cells].
         n_random_initial: contacts at random cells at an episode's start (teacher and student alike).
         sigma_query: the window of the local error [query points].
-        learning_rate: Adam's (constant).
+        learning_rate: Adam's, at the start of each round's fit.
+        learning_rate_schedule: how it runs through a round's fit (:data:`LEARNING_RATE_SCHEDULES`):
+            ``"constant"``, or ``"cosine"``, ``learning_rate * (1 + cos(pi * k / K)) / 2`` at step k
+            of the round's K (annealed to nearly 0 at the end of every round).
         batch_size: states per gradient step.
         huber_beta_mm: the Huber loss's transition from quadratic to linear [mm].
         steps_per_round: gradient steps of each round; the last entry repeats.
@@ -154,6 +160,7 @@ class DistillConfig:
     n_random_initial: int
     sigma_query: float
     learning_rate: float
+    learning_rate_schedule: str
     batch_size: int
     huber_beta_mm: float
     steps_per_round: tuple[int, ...]
@@ -210,6 +217,7 @@ class DistillConfig:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
         put("val_fraction", fraction)
         put("channels_last", check_bool("channels_last", self.channels_last))
+        check_choice("learning_rate_schedule", self.learning_rate_schedule, LEARNING_RATE_SCHEDULES)
         if not isinstance(self.env_kwargs, Mapping) or {"object", "max_contacts"} & set(self.env_kwargs):
             raise ValueError("env_kwargs must be a mapping without object and max_contacts (they are fields)")
         put("env_kwargs", dict(self.env_kwargs))
@@ -247,6 +255,12 @@ class DistillConfig:
         """The gradient steps of round ``round_index`` (``steps_per_round``'s last entry repeats)."""
         return self.steps_per_round[min(round_index, len(self.steps_per_round) - 1)]
 
+    def learning_rate_at(self, round_index: int, step: int) -> float:
+        """Adam's learning rate at gradient step ``step`` (from 0) of round ``round_index``'s fit."""
+        if self.learning_rate_schedule == "constant":
+            return self.learning_rate
+        return self.learning_rate * 0.5 * (1.0 + math.cos(math.pi * step / self.steps_of_round(round_index)))
+
     @property
     def report_contacts(self) -> tuple[int, ...]:
         """The contact counts of the evaluation's RMSE: :data:`REPORT_CONTACTS` up to ``max_contacts``, and it."""
@@ -275,6 +289,8 @@ class DistillConfig:
         """
         names = {f.name for f in dataclasses.fields(cls)}
         values = {key: value for key, value in data.items() if key in names}
+        # Runs made before the schedule was a field trained with a constant rate.
+        values.setdefault("learning_rate_schedule", "constant")
         missing = sorted({f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING} - set(values))
         if missing:
             raise ValueError(f"a distill config needs {', '.join(missing)}")

@@ -194,8 +194,6 @@ def fit_round(
     batch = min(config.batch_size, len(train))
     x_all = torch.from_numpy(np.ascontiguousarray(pool["features"]))
     y_all = torch.from_numpy(np.ascontiguousarray(pool["target"], dtype=np.float32))
-    for group in state.optimizer.param_groups:
-        group["lr"] = config.learning_rate
     net = state.net
     memory_format = torch.channels_last if config.channels_last else torch.contiguous_format
     _set_memory_format(net, memory_format)
@@ -208,6 +206,8 @@ def fit_round(
             idx = torch.from_numpy(rng.choice(train, batch, replace=False))
             x, y = flip_batch(x_all[idx].float(), y_all[idx], bool(rng.random() < 0.5), bool(rng.random() < 0.5), grid)
             loss = huber_loss(net(x.contiguous(memory_format=memory_format)), y, config)
+            for group in state.optimizer.param_groups:
+                group["lr"] = config.learning_rate_at(round_index, state.step)
             state.optimizer.zero_grad()
             loss.backward()
             state.optimizer.step()

@@ -26,6 +26,7 @@ TactileExplore-v0:
   n_random_initial: 1          # the first contact of an episode at a random cell
   sigma_query: 2.0             # the window of the local error [query points]
   learning_rate: 2.0e-3        # Adam, constant
+  learning_rate_schedule: constant
   batch_size: 32
   huber_beta_mm: 2.0
   steps_per_round: [2500, 2000]  # gradient steps of each round; the last entry repeats
