@@ -109,3 +109,20 @@ cp runs/finetune_seed1/finetuned.json "$seeds/seed1.json"
 score_on_validation "learned:$seeds/seed1.pt" selection_finetune_seed1 "$seeds/seed1_validation.csv.gz"
 report_heldout "learned:$seeds/seed1.pt" finetune_seed1 "$seeds/seed1_" "learned:$seeds/seed1.pt=finetuned_seed1" \
     paper_objects test_family
+
+# 6. A cosine learning rate in each round's fit (train/hyperparams/distill_cosine.yml; the shipped
+#    recipe's otherwise), two torch threads, seeds 0 and 1, distillation only: does annealing narrow
+#    the spread of the recipe's draws? Scored on the validation episodes first; the held-out sets
+#    are reported only. docs/explorer_cosine/.
+cosine=docs/explorer_cosine
+mkdir -p "$cosine"
+for seed in 0 1; do
+    run=runs/distill_cosine_2t_s$seed
+    [ -f "$run/policy.pt" ] || $python -m train --algo distill --config train/hyperparams/distill_cosine.yml \
+        --n-jobs 2 --torch-threads 2 --seed "$seed" --out "$run"
+    for suffix in pt json; do
+        cp "$run/policy.$suffix" "$cosine/seed${seed}_distilled.$suffix"
+    done
+done
+score_on_validation "learned:$cosine/seed0_distilled.pt,learned:$cosine/seed1_distilled.pt" selection_cosine \
+    "$cosine/validation.csv.gz"

@@ -17,11 +17,13 @@ import yaml
 
 import agents
 from agents.acquisition import load_model
+from tactile_bench import runner
 from tactile_bench.runner import run_seed
 from tactile_env.cells import CellGrid
 from tactile_env.env import TactileExploreEnv
 from tactile_env.workspace import Workspace
 from train.cli import main
+from train.distill import collect as collect_module
 from train.distill import evaluate as evaluation
 from train.distill import layout
 from train.distill.collect import load_states
@@ -228,6 +230,36 @@ def test_the_cosine_schedule_anneals_each_rounds_fit_and_a_stopped_fit_resumes_o
     flat = new_fit(flat_config)
     assert fit_round(flat, pool, flat_config, 0, grid) is not None
     assert any(not torch.equal(flat.net.state_dict()[k], v) for k, v in whole.net.state_dict().items())
+
+
+def test_the_collection_scans_by_the_training_scan_method_and_the_evaluations_by_the_envs_default(run_dir, monkeypatch):
+    taps = read_config(run_dir)
+    assert taps.training_scan_method == "taps"
+    config = DistillConfig.from_dict({**taps.to_dict(), "training_scan_method": "height_field"})
+    assert config.collection_digest() != taps.collection_digest()  # its shards are another run's
+    made = []
+
+    def recording(where):
+        def make(*args, **kwargs):
+            made.append((where, kwargs.get("scan_method", "taps")))
+            return TactileExploreEnv(*args, **kwargs)
+
+        return make
+
+    monkeypatch.setattr(collect_module, "TactileExploreEnv", recording("collection"))
+    monkeypatch.setattr(runner, "TactileExploreEnv", recording("evaluation"))
+    arrays, _ = collect_module.collect_episode(config, 0, 0, None)
+    assert len(arrays["target"]) > 0
+    row = evaluation._episode(run_dir / "policy.pt", "random:1000", 0, config, VALIDATION, 0)
+    assert row["set"] == VALIDATION
+    assert made == [("collection", "height_field"), ("evaluation", "taps")]
+    data = taps.to_dict()
+    del data["training_scan_method"]
+    assert DistillConfig.from_dict(data).collection_digest() == taps.collection_digest()
+    with pytest.raises(ValueError, match="training_scan_method"):
+        DistillConfig.from_dict({**data, "training_scan_method": "rays"})
+    with pytest.raises(ValueError, match="without object, max_contacts and scan_method"):
+        DistillConfig.from_dict({**data, "env_kwargs": {"scan_method": "height_field"}})
 
 
 def test_a_run_made_before_the_schedule_was_a_field_reads_as_a_constant_rate(run_dir):

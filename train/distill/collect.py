@@ -84,7 +84,9 @@ def collect_episode(
     rng = run_generator(config.seed, "episode", round_index, episode)
     objects = config.training_objects
     spec = objects[int(rng.integers(len(objects)))]
-    env = TactileExploreEnv(object=spec, max_contacts=config.max_contacts, **config.env_kwargs)
+    env = TactileExploreEnv(
+        object=spec, max_contacts=config.max_contacts, scan_method=config.training_scan_method, **config.env_kwargs
+    )
     try:
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
         labels = PrivilegedLabels(env, config.n_cells)

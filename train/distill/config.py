@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from tactile_env.env import MAX_CONTACTS_LIMIT
+from tactile_env.ground_truth import SCAN_METHODS
 from tactile_env.objects import expand_object_specs
 from tactile_env.validation import check_bool, check_choice, check_integer, check_number
 from tactile_env.workspace import Workspace
@@ -135,6 +136,11 @@ class DistillConfig:
         eval_objects: held-out objects, evaluated after every round and only reported.
         eval_runs: episodes per held-out object (0: none).
         torch_threads: torch's threads for the fit (collection and evaluation use one per worker).
+        training_scan_method: how the collection's envs scan a training shape's benchmark surface,
+            which the labels are read from (:data:`tactile_env.ground_truth.SCAN_METHODS`):
+            ``"taps"``, the benchmark's per-tap scan (about 1.2 s a new shape), or
+            ``"height_field"`` (about 20 ms; it differs from the per-tap scan at some mesh
+            edges, tactile_env/vertical_tap.py). The evaluations always use the env's default.
         env_kwargs: further keyword arguments of every env (``ground_truth_spacing_m``, ...). The
             labels assume no contact noise.
         config_file: the hyperparameter file read.
@@ -166,6 +172,7 @@ class DistillConfig:
     steps_per_round: tuple[int, ...]
     val_fraction: float
     channels_last: bool
+    training_scan_method: str
     validation_objects: tuple[str, ...]
     validation_runs: int
     eval_objects: tuple[str, ...] = DEFAULT_EVAL_OBJECTS
@@ -218,8 +225,12 @@ class DistillConfig:
         put("val_fraction", fraction)
         put("channels_last", check_bool("channels_last", self.channels_last))
         check_choice("learning_rate_schedule", self.learning_rate_schedule, LEARNING_RATE_SCHEDULES)
-        if not isinstance(self.env_kwargs, Mapping) or {"object", "max_contacts"} & set(self.env_kwargs):
-            raise ValueError("env_kwargs must be a mapping without object and max_contacts (they are fields)")
+        check_choice("training_scan_method", self.training_scan_method, SCAN_METHODS)
+        if not isinstance(self.env_kwargs, Mapping) or {"object", "max_contacts", "scan_method"} & set(self.env_kwargs):
+            raise ValueError(
+                "env_kwargs must be a mapping without object, max_contacts and scan_method (they are fields:"
+                " training_scan_method for the collection's scans)"
+            )
         put("env_kwargs", dict(self.env_kwargs))
         self._check_objects()
 
@@ -269,6 +280,9 @@ class DistillConfig:
     def collection_digest(self) -> str:
         """A hash of the fields that change what is collected, which every shard carries."""
         data = {name: getattr(self, name) for name in _COLLECTION_FIELDS}
+        if self.training_scan_method != "taps":
+            # Only another method enters the digest, so the shards of earlier runs keep theirs.
+            data["training_scan_method"] = self.training_scan_method
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=repr).encode()).hexdigest()
 
     def to_dict(self) -> dict[str, Any]:
@@ -289,8 +303,9 @@ class DistillConfig:
         """
         names = {f.name for f in dataclasses.fields(cls)}
         values = {key: value for key, value in data.items() if key in names}
-        # Runs made before the schedule was a field trained with a constant rate.
+        # Runs made before these were fields trained with a constant rate on per-tap scans.
         values.setdefault("learning_rate_schedule", "constant")
+        values.setdefault("training_scan_method", "taps")
         missing = sorted({f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING} - set(values))
         if missing:
             raise ValueError(f"a distill config needs {', '.join(missing)}")

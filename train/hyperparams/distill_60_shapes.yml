@@ -40,6 +40,7 @@ TactileExplore-v0:
   steps_per_round: [1500, 1200]  # gradient steps of each round; the last entry repeats
   val_fraction: 0.05           # states held out of each round's fit, for its validation loss
   channels_last: true          # ~35 % faster convolutions on one CPU core
+  training_scan_method: taps  # the per-tap benchmark scan of each training shape
   validation_objects: "random:1000-1009"  # train-family shapes, never trained on: model selection
   validation_runs: 2
   eval_runs: 1                 # episodes per held-out object (--eval-objects), reported only (tactile-explore
