@@ -3,7 +3,7 @@ VENV ?= .venv
 PYTHON ?= python3
 PY := $(VENV)/bin/python
 
-.PHONY: install demo test test-all lint typecheck bench explorer clean
+.PHONY: install demo test test-all lint typecheck bench explorer explorer-fast clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,13 @@ EXPLORER_TORCH_THREADS ?= 1
 explorer: install
 	$(PY) -m train --algo distill --n-jobs 2 --torch-threads $(EXPLORER_TORCH_THREADS) --out runs/distill
 	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune --torch-threads $(EXPLORER_TORCH_THREADS)
+
+# A from-scratch explorer in about 20 minutes, by another recipe than the shipped nets'
+# (train/hyperparams/distill_more_data.yml: twice the states per round, training shapes scanned by
+# the height field; two torch threads; no fine-tuning). README, "Learned explorers".
+explorer-fast: install
+	$(PY) -m train --algo distill --config train/hyperparams/distill_more_data.yml --n-jobs 2 --torch-threads 2 \
+		--out runs/distill_fast
 
 clean:
 	rm -rf $(VENV) results runs

@@ -7,7 +7,8 @@
 #   2. MaskablePPO fine-tuning from that net, 20,000 steps (python -m train.finetune); it
 #      improved the validation score and then the held-out sets, and is the shipped `learned` now.
 # Then what the recipe's draw changes, reported beside them: 3. and 4. the same commands with two
-# torch threads (seeds 0 and 1), 5. the fine-tuning with another seed.
+# torch threads (seeds 0 and 1), 5. the fine-tuning with another seed; and two attempts to narrow
+# that spread, 6. a cosine learning rate, 7. twice the states per round (height-field scans).
 # Run from the repository root after `make install`; the shipped run is trained first where
 # runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
 # the fine-tuning about 10, the scoring under a minute each.
@@ -110,19 +111,33 @@ score_on_validation "learned:$seeds/seed1.pt" selection_finetune_seed1 "$seeds/s
 report_heldout "learned:$seeds/seed1.pt" finetune_seed1 "$seeds/seed1_" "learned:$seeds/seed1.pt=finetuned_seed1" \
     paper_objects test_family
 
+# distill_seeds CONFIG RUN DEST: two-thread distillations of CONFIG, seeds 0 and 1 (runs/RUN_s0, _s1),
+# their nets copied to DEST/seed<S>_distilled.{pt,json}, then scored on the validation episodes.
+distill_seeds() {
+    local config=$1 run=$2 dest=$3 seed
+    mkdir -p "$dest"
+    for seed in 0 1; do
+        [ -f "runs/${run}_s$seed/policy.pt" ] || $python -m train --algo distill --config "$config" \
+            --n-jobs 2 --torch-threads 2 --seed "$seed" --out "runs/${run}_s$seed"
+        for suffix in pt json; do
+            cp "runs/${run}_s$seed/policy.$suffix" "$dest/seed${seed}_distilled.$suffix"
+        done
+    done
+    score_on_validation "learned:$dest/seed0_distilled.pt,learned:$dest/seed1_distilled.pt" "selection_$run" \
+        "$dest/validation.csv.gz"
+}
+
 # 6. A cosine learning rate in each round's fit (train/hyperparams/distill_cosine.yml; the shipped
 #    recipe's otherwise), two torch threads, seeds 0 and 1, distillation only: does annealing narrow
-#    the spread of the recipe's draws? Scored on the validation episodes first; the held-out sets
-#    are reported only. docs/explorer_cosine/.
-cosine=docs/explorer_cosine
-mkdir -p "$cosine"
-for seed in 0 1; do
-    run=runs/distill_cosine_2t_s$seed
-    [ -f "$run/policy.pt" ] || $python -m train --algo distill --config train/hyperparams/distill_cosine.yml \
-        --n-jobs 2 --torch-threads 2 --seed "$seed" --out "$run"
-    for suffix in pt json; do
-        cp "$run/policy.$suffix" "$cosine/seed${seed}_distilled.$suffix"
-    done
-done
-score_on_validation "learned:$cosine/seed0_distilled.pt,learned:$cosine/seed1_distilled.pt" selection_cosine \
-    "$cosine/validation.csv.gz"
+#    the spread of the recipe's draws? Scored on the validation episodes only. docs/explorer_cosine/.
+distill_seeds train/hyperparams/distill_cosine.yml distill_cosine_2t docs/explorer_cosine
+
+# 7. Twice the states per round, each training shape scanned by the height field
+#    (train/hyperparams/distill_more_data.yml), two torch threads, seeds 0 and 1, distillation only:
+#    do more states narrow the spread? Scored on the validation episodes, then, reported only, on
+#    the held-out sets. docs/explorer_more_data/.
+more=docs/explorer_more_data
+distill_seeds train/hyperparams/distill_more_data.yml distill_more_2t "$more"
+report_heldout "learned:$more/seed0_distilled.pt,learned:$more/seed1_distilled.pt" more_data "$more/" \
+    "learned:$more/seed0_distilled.pt=more_data_seed0 learned:$more/seed1_distilled.pt=more_data_seed1" \
+    paper_objects test_family unseen_meshes
