@@ -41,7 +41,7 @@ explorer: install
 	$(PY) -m train --algo distill --n-jobs 2 --torch-threads $(EXPLORER_TORCH_THREADS) --out runs/distill
 	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune --torch-threads $(EXPLORER_TORCH_THREADS)
 
-# A from-scratch explorer in about 20 minutes, by another recipe than the shipped nets'
+# A from-scratch explorer in about 12 minutes (fresh clone, empty scan cache), by another recipe than the shipped nets'
 # (train/hyperparams/distill_more_data.yml: twice the states per round, training shapes scanned by
 # the height field; two torch threads; no fine-tuning). README, "Learned explorers".
 explorer-fast: install
