@@ -111,33 +111,35 @@ score_on_validation "learned:$seeds/seed1.pt" selection_finetune_seed1 "$seeds/s
 report_heldout "learned:$seeds/seed1.pt" finetune_seed1 "$seeds/seed1_" "learned:$seeds/seed1.pt=finetuned_seed1" \
     paper_objects test_family
 
-# distill_seeds CONFIG RUN DEST: two-thread distillations of CONFIG, seeds 0 and 1 (runs/RUN_s0, _s1),
-# their nets copied to DEST/seed<S>_distilled.{pt,json}, then scored on the validation episodes.
+# distill_seeds CONFIG RUN DEST SEED...: two-thread distillations of CONFIG, one per SEED
+# (runs/RUN_s<SEED>), their nets copied to DEST/seed<SEED>_distilled.{pt,json}, then all scored on
+# the validation episodes.
 distill_seeds() {
-    local config=$1 run=$2 dest=$3 seed
+    local config=$1 run=$2 dest=$3 seed agents=""
+    shift 3
     mkdir -p "$dest"
-    for seed in 0 1; do
+    for seed in "$@"; do
         [ -f "runs/${run}_s$seed/policy.pt" ] || $python -m train --algo distill --config "$config" \
             --n-jobs 2 --torch-threads 2 --seed "$seed" --out "runs/${run}_s$seed"
         for suffix in pt json; do
             cp "runs/${run}_s$seed/policy.$suffix" "$dest/seed${seed}_distilled.$suffix"
         done
+        agents+="${agents:+,}learned:$dest/seed${seed}_distilled.pt"
     done
-    score_on_validation "learned:$dest/seed0_distilled.pt,learned:$dest/seed1_distilled.pt" "selection_$run" \
-        "$dest/validation.csv.gz"
+    score_on_validation "$agents" "selection_$run" "$dest/validation.csv.gz"
 }
 
 # 6. A cosine learning rate in each round's fit (train/hyperparams/distill_cosine.yml; the shipped
 #    recipe's otherwise), two torch threads, seeds 0 and 1, distillation only: does annealing narrow
 #    the spread of the recipe's draws? Scored on the validation episodes only. docs/explorer_cosine/.
-distill_seeds train/hyperparams/distill_cosine.yml distill_cosine_2t docs/explorer_cosine
+distill_seeds train/hyperparams/distill_cosine.yml distill_cosine_2t docs/explorer_cosine 0 1
 
 # 7. Twice the states per round, each training shape scanned by the height field
-#    (train/hyperparams/distill_more_data.yml), two torch threads, seeds 0 and 1, distillation only:
+#    (train/hyperparams/distill_more_data.yml), two torch threads, seeds 0, 1 and 2, distillation only:
 #    do more states narrow the spread? Scored on the validation episodes, then, reported only, on
 #    the held-out sets. docs/explorer_more_data/.
 more=docs/explorer_more_data
-distill_seeds train/hyperparams/distill_more_data.yml distill_more_2t "$more"
-report_heldout "learned:$more/seed0_distilled.pt,learned:$more/seed1_distilled.pt" more_data "$more/" \
-    "learned:$more/seed0_distilled.pt=more_data_seed0 learned:$more/seed1_distilled.pt=more_data_seed1" \
-    paper_objects test_family unseen_meshes
+distill_seeds train/hyperparams/distill_more_data.yml distill_more_2t "$more" 0 1 2
+report_heldout "learned:$more/seed0_distilled.pt,learned:$more/seed1_distilled.pt,learned:$more/seed2_distilled.pt" \
+    more_data "$more/" "learned:$more/seed0_distilled.pt=more_data_seed0 learned:$more/seed1_distilled.pt=more_data_seed1
+    learned:$more/seed2_distilled.pt=more_data_seed2" paper_objects test_family unseen_meshes
