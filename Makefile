@@ -41,12 +41,13 @@ explorer: install
 	$(PY) -m train --algo distill --n-jobs 2 --torch-threads $(EXPLORER_TORCH_THREADS) --out runs/distill
 	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune --torch-threads $(EXPLORER_TORCH_THREADS)
 
-# A from-scratch explorer in about 12 minutes (fresh clone, empty scan cache), by another recipe than the shipped nets'
-# (train/hyperparams/distill_more_data.yml: twice the states per round, training shapes scanned by
-# the height field; two torch threads; no fine-tuning). README, "Learned explorers".
+# A from-scratch explorer by another recipe than the shipped nets' (train/hyperparams/distill_more_data.yml:
+# twice the states per round, training shapes scanned by the height field; two torch threads; no
+# fine-tuning): two draws (seeds 0 and 1), the one of the lower validation score shipped as
+# runs/distill_fast/policy.pt. README, "Learned explorers".
 explorer-fast: install
-	$(PY) -m train --algo distill --config train/hyperparams/distill_more_data.yml --n-jobs 2 --torch-threads 2 \
-		--out runs/distill_fast
+	$(PY) -m train.best_of_seeds --config train/hyperparams/distill_more_data.yml --seeds 0 1 --n-jobs 2 \
+		--torch-threads 2 --out runs/distill_fast
 
 clean:
 	rm -rf $(VENV) results runs
