@@ -135,11 +135,18 @@ distill_seeds() {
 distill_seeds train/hyperparams/distill_cosine.yml distill_cosine_2t docs/explorer_cosine 0 1
 
 # 7. Twice the states per round, each training shape scanned by the height field
-#    (train/hyperparams/distill_more_data.yml), two torch threads, seeds 0, 1 and 2, distillation only:
-#    do more states narrow the spread? Scored on the validation episodes, then, reported only, on
-#    the held-out sets. docs/explorer_more_data/.
+#    (train/hyperparams/distill_more_data.yml), two torch threads, seeds 0 to 7, distillation only:
+#    do more states narrow the spread, and how often does the better of two draws by validation
+#    (make explorer-fast: python -m train.best_of_seeds --seeds 0 1) beat gpc? Scored on the
+#    validation episodes, then, reported only, on the held-out sets; docs/seed_pairs.py reads
+#    both (seed_pairs.txt). docs/explorer_more_data/.
 more=docs/explorer_more_data
-distill_seeds train/hyperparams/distill_more_data.yml distill_more_2t "$more" 0 1 2
-report_heldout "learned:$more/seed0_distilled.pt,learned:$more/seed1_distilled.pt,learned:$more/seed2_distilled.pt" \
-    more_data "$more/" "learned:$more/seed0_distilled.pt=more_data_seed0 learned:$more/seed1_distilled.pt=more_data_seed1
-    learned:$more/seed2_distilled.pt=more_data_seed2" paper_objects test_family unseen_meshes
+more_seeds=(0 1 2 3 4 5 6 7)
+distill_seeds train/hyperparams/distill_more_data.yml distill_more_2t "$more" "${more_seeds[@]}"
+agents="" renames=""
+for seed in "${more_seeds[@]}"; do
+    agents+="${agents:+,}learned:$more/seed${seed}_distilled.pt"
+    renames+="${renames:+ }learned:$more/seed${seed}_distilled.pt=more_data_seed$seed"
+done
+report_heldout "$agents" more_data "$more/" "$renames" paper_objects test_family unseen_meshes
+$python docs/seed_pairs.py --dir "$more" | tee "$more/seed_pairs.txt"
