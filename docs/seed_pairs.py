@@ -10,8 +10,8 @@ validation shapes, ``<set>.csv.gz`` on each held-out set) and ``gpc``'s runs on 
   ``docs/selection_score.py`` and ``train.best_of_seeds`` compute it) and its mean RMSE at 50 and
   150 contacts on every set, and whether it beats gpc, which here means the issue's goal: a mean
   RMSE below gpc's at 50 and at 150 contacts on every set;
-- for the disjoint pairs (0, 1), (2, 3), ... and for every pair: the draw the validation score
-  picks and whether that one beats gpc.
+- for the disjoint pairs (0, 1), (2, 3), ..., for every pair and for every triple: how often the
+  draw the validation score picks (a tie: the first seed) beats gpc.
 
 The held-out sets are read after the choice, never for it. Run:
 ``python docs/seed_pairs.py [--dir docs/explorer_more_data] [--sets paper_objects test_family unseen_meshes]``.
@@ -97,14 +97,18 @@ def main() -> None:
         cells = " | ".join("/".join(f"{v:.2f}" for v in means[seed][s]) for s in args.sets)
         print(f"seed {seed} | {validation[seed]:.3f} | {cells} | {'yes' if beats(seed) else 'no'}")
 
-    def pick(pair: tuple[int, ...]) -> int:
-        return min(pair, key=lambda s: (validation[s], pair.index(s)))
+    def pick(group: tuple[int, ...]) -> int:
+        return min(group, key=lambda s: (validation[s], group.index(s)))
 
     disjoint = [tuple(seeds[k : k + 2]) for k in range(0, len(seeds) - 1, 2)]
-    for name, pairs in (("disjoint pairs", disjoint), ("all pairs", list(itertools.combinations(seeds, 2)))):
-        good = [pair for pair in pairs if beats(pick(pair))]
-        listed = ", ".join(f"{pair} -> {pick(pair)}" for pair in pairs)
-        print(f"{name}: the pick beats gpc in {len(good)} of {len(pairs)} ({listed})")
+    for name, groups, listed in (
+        ("disjoint pairs", disjoint, True),
+        ("all pairs", list(itertools.combinations(seeds, 2)), True),
+        ("all triples", list(itertools.combinations(seeds, 3)), False),
+    ):
+        good = [group for group in groups if beats(pick(group))]
+        picks = " (" + ", ".join(f"{group} -> {pick(group)}" for group in groups) + ")" if listed else ""
+        print(f"{name}: the pick beats gpc in {len(good)} of {len(groups)}{picks}")
     single = [s for s in seeds if beats(s)]
     print(f"single draws: {len(single)} of {len(seeds)} beat gpc")
 
