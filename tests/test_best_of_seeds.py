@@ -6,13 +6,19 @@ import csv
 import dataclasses
 import hashlib
 import json
+import os
+import shlex
 import shutil
+import signal
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
 import train.best_of_seeds as best
 from tests.test_distill import _yaml
+from train.distill import layout
 from train.distill.config import resolve
 from train.distill.evaluate import selection_score
 
@@ -151,3 +157,28 @@ def test_the_command_line_ships_the_chosen_seed_and_prints_every_score(tmp_path,
     with open(out / "seed2" / "evaluations.csv", newline="") as stream:
         evaluated = {row["object"] for row in csv.DictReader(stream)}
     assert evaluated == {"random:1000", "random-test:0"}
+
+
+def test_sigterm_during_a_seeds_fit_saves_it_and_says_how_to_continue(tmp_path, capsys):
+    out = tmp_path / "out"
+    conf = _yaml(tmp_path / "long.yml", steps_per_round=[100_000], validation_runs=1)
+
+    def terminate_once_the_fit_runs() -> None:
+        deadline = time.monotonic() + 120
+        while not layout.shard_path(out / "seed4", 0, 1).is_file() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    argv = ["--config", str(conf), "--seeds", "4", "5", "--eval-objects", "random-test:0", "--out", str(out),
+            "--no-progress-bar"]  # fmt: skip
+    killer = threading.Thread(target=terminate_once_the_fit_runs, daemon=True)
+    killer.start()
+    with pytest.raises(SystemExit) as stopped:
+        best.main(argv)
+    killer.join()
+    assert stopped.value.code == 143
+    assert f"continue with: python -m train.best_of_seeds {shlex.join(argv)}" in capsys.readouterr().err
+    [(round_index, step, _)] = layout.checkpoints(out / "seed4")
+    assert round_index == 0 and 0 < step < 100_000
+    assert not (out / "seed5").exists() and not (out / "policy.pt").exists()
