@@ -182,3 +182,23 @@ def test_sigterm_during_a_seeds_fit_saves_it_and_says_how_to_continue(tmp_path, 
     [(round_index, step, _)] = layout.checkpoints(out / "seed4")
     assert round_index == 0 and 0 < step < 100_000
     assert not (out / "seed5").exists() and not (out / "policy.pt").exists()
+
+
+def test_a_damaged_record_in_selection_json_is_scored_again(selection_dir, tmp_path, monkeypatch):
+    copy = shutil.copytree(selection_dir, tmp_path / "copy")
+    selection = json.loads((copy / best.SELECTION_JSON).read_text())
+    selection["seeds"]["1"]["rows"] = [{"set": "validation"}, {"set": "validation"}]  # no RMSE columns
+    selection["seeds"]["0"]["rows"] = "not rows"
+    (copy / best.SELECTION_JSON).write_text(json.dumps(selection))
+    scored = []
+    original = best._validation_rows
+
+    def recording(policy, config, *args):
+        scored.append(config.seed)
+        return original(policy, config, *args)
+
+    monkeypatch.setattr(best, "_validation_rows", recording)
+    _, scores = best.best_of_seeds(_tiny_config(tmp_path), SEEDS, copy, validation_runs=2, progress_bar=False)
+    assert scored == list(SEEDS)
+    before = json.loads((selection_dir / best.SELECTION_JSON).read_text())["seeds"]
+    assert scores == {int(s): e["validation_score_mm"] for s, e in before.items()}

@@ -31,6 +31,7 @@ import dataclasses
 import hashlib
 import io
 import json
+import math
 import shlex
 import sys
 from collections.abc import Sequence
@@ -144,6 +145,27 @@ def _validation_rows(
     return sorted(rows, key=lambda row: (order[row["object"]], row["run"]))
 
 
+def _recorded_score(
+    entry: Any, digest: str, episodes: dict[str, Any], config: DistillConfig
+) -> tuple[list[dict[str, Any]] | None, float]:
+    """A seed's rows and score from ``selection.json``, if made for this policy and these episodes.
+
+    The file is read as untrusted: an entry of another policy or other episodes, or one whose
+    rows do not give a score, is (None, NaN), and the seed is scored again.
+    """
+    if not isinstance(entry, dict) or entry.get("policy_sha256") != digest or entry.get("episodes") != episodes:
+        return None, float("nan")
+    rows = entry.get("rows")
+    expected = len(episodes["validation_objects"]) * episodes["validation_runs"]
+    if not isinstance(rows, list) or len(rows) != expected or not all(isinstance(row, dict) for row in rows):
+        return None, float("nan")
+    try:
+        score = selection_score(rows, config)
+    except (KeyError, TypeError, ValueError):
+        return None, float("nan")
+    return (rows, score) if math.isfinite(score) else (None, float("nan"))
+
+
 def best_of_seeds(
     config: DistillConfig,
     seeds: Sequence[int],
@@ -188,12 +210,10 @@ def best_of_seeds(
             tqdm.write(f"seed {seed} ({k + 1} of {len(seeds)}): {seed_dir(out_dir, seed)}")
         policy = _run_of_seed(seed_config, out_dir, n_jobs, progress_bar)
         digest = _sha256(policy)
-        old = recorded.get(str(seed), {})
-        if old.get("policy_sha256") == digest and old.get("episodes") == episodes and "rows" in old:
-            seed_rows = old["rows"]
-        else:
+        seed_rows, score = _recorded_score(recorded.get(str(seed)), digest, episodes, seed_config)
+        if seed_rows is None:
             seed_rows = _validation_rows(policy, seed_config, validation_runs, n_jobs, progress_bar)
-        score = selection_score(seed_rows, seed_config)
+            score = selection_score(seed_rows, seed_config)
         entries[str(seed)] = {
             "run": str(seed_dir(out_dir, seed)),
             "policy_sha256": digest,
