@@ -21,6 +21,7 @@ from tests.test_distill import _yaml
 from train.distill import layout
 from train.distill.config import resolve
 from train.distill.evaluate import selection_score
+from train.plot import main as plot_main
 
 SEEDS = (1, 0)
 
@@ -202,3 +203,10 @@ def test_a_damaged_record_in_selection_json_is_scored_again(selection_dir, tmp_p
     assert scored == list(SEEDS)
     before = json.loads((selection_dir / best.SELECTION_JSON).read_text())["seeds"]
     assert scores == {int(s): e["validation_score_mm"] for s, e in before.items()}
+
+
+def test_the_training_curve_of_a_choice_among_seeds_points_at_its_runs(selection_dir, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        plot_main([str(selection_dir)])
+    assert stopped.value.code == 2
+    assert f"plot one of its runs: {selection_dir / 'seed0'}, {selection_dir / 'seed1'}" in capsys.readouterr().err

@@ -187,6 +187,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--csv", type=Path, help="default RUN_DIR/training_episodes.csv")
     args = parser.parse_args(argv)
     if not (args.run_dir / "evaluations.csv").is_file():
+        if (args.run_dir / "selection.json").is_file():  # python -m train.best_of_seeds: one run per seed
+            runs = ", ".join(sorted(str(p.parent) for p in args.run_dir.glob("seed*/evaluations.csv")))
+            parser.error(f"{args.run_dir} holds a choice among seeds; plot one of its runs: {runs or 'none yet'}")
         parser.error(f"{args.run_dir} has no evaluations.csv (was it trained with --eval-freq 0?)")
     if run_algo(args.run_dir) == DISTILL_ALGO:
         if args.csv is not None:
