@@ -44,8 +44,8 @@ explorer: install
 # A from-scratch explorer by another recipe than the shipped nets' (train/hyperparams/distill_more_data.yml:
 # twice the states per round, training shapes scanned by the height field; two torch threads; no
 # fine-tuning): two draws (seeds 0 and 1), the one of the lower validation score shipped as
-# runs/distill_fast/policy.pt. About 9 minutes a draw here: EXPLORER_SEEDS="0 1 2" takes the best
-# of three. README, "Learned explorers".
+# runs/distill_fast/policy.pt (19.5 minutes on a fresh clone here, the install included; each
+# further seed about 9 more: EXPLORER_SEEDS="0 1 2" takes the best of three). README, "Learned explorers".
 EXPLORER_SEEDS ?= 0 1
 explorer-fast: install
 	$(PY) -m train.best_of_seeds --config train/hyperparams/distill_more_data.yml --seeds $(EXPLORER_SEEDS) \
