@@ -1,9 +1,10 @@
 """The best of several distillation draws: ``python -m train.best_of_seeds --seeds 0 1 --out DIR``.
 
 Why: a distillation's explorer depends on its draw (its seed) more than on most of its
-settings. The three draws of ``train/hyperparams/distill_more_data.yml`` scored 1.185, 1.256 and
-1.350 mm on the validation shapes (gpc 1.323), and only the first two beat gpc at 150 contacts
-on the held-out sets (README, "Learned explorers"). Choosing among draws on the validation shapes
+settings. Eight draws of ``train/hyperparams/distill_more_data.yml`` scored 1.147 to 1.453 mm on
+the validation shapes (gpc 1.323), and four of them beat gpc at 50 and 150 contacts on every
+held-out set; the better of two by this module's choice did in 22 of the 28 pairs (README,
+"Learned explorers"; ``docs/seed_pairs.py``). Choosing among draws on the validation shapes
 is the same model selection a run already makes among its rounds (:mod:`train.distill.evaluate`);
 the held-out sets are never read for it.
 
