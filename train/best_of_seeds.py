@@ -49,7 +49,7 @@ from train.config import DEFAULT_EVAL_OBJECTS
 from train.distill import layout
 from train.distill.config import DistillConfig, resolve
 from train.distill.evaluate import csv_columns, evaluate, selection_score
-from train.distill.run import DistillInterruptedError, distill, read_config
+from train.distill.run import DistillInterruptedError, copy_file, distill, read_config, write_json
 
 SELECTION_JSON = "selection.json"
 SELECTION_CSV = "selection.csv"
@@ -68,16 +68,6 @@ def seed_dir(out_dir: str | Path, seed: int) -> Path:
 
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _copy(source: Path, target: Path) -> None:
-    payload = source.read_bytes()
-    write_atomically(target, lambda stream: stream.write(payload))
-
-
-def _write_json(path: Path, data: Any) -> None:
-    payload = (json.dumps(data, indent=2, sort_keys=True) + "\n").encode()
-    write_atomically(path, lambda stream: stream.write(payload))
 
 
 def _read_selection(out_dir: Path) -> dict[str, Any]:
@@ -223,15 +213,15 @@ def best_of_seeds(
             "rows": seed_rows,
         }
         # written after every seed: an interrupted command keeps the scores already made
-        _write_json(out_dir / SELECTION_JSON, {"seeds": {**recorded, **entries}, "selected_seed": None})
+        write_json(out_dir / SELECTION_JSON, {"seeds": {**recorded, **entries}, "selected_seed": None})
         rows += [{"distill_seed": seed, **row} for row in seed_rows]
     scores = {seed: float(entries[str(seed)]["validation_score_mm"]) for seed in seeds}
     chosen = min(seeds, key=lambda seed: (scores[seed], seeds.index(seed)))
     source = seed_dir(out_dir, chosen) / layout.FINAL_POLICY
     for suffix in (".pt", ".json"):
-        _copy(source.with_suffix(suffix), (out_dir / layout.FINAL_POLICY).with_suffix(suffix))
+        copy_file(source.with_suffix(suffix), (out_dir / layout.FINAL_POLICY).with_suffix(suffix))
     _write_csv(out_dir / SELECTION_CSV, rows, config)
-    _write_json(
+    write_json(
         out_dir / SELECTION_JSON,
         {
             "seeds": entries,

@@ -104,7 +104,8 @@ def read_config(out_dir: str | Path) -> DistillConfig:
     return DistillConfig.from_dict(data)
 
 
-def _write_json(path: Path, data: Any) -> None:
+def write_json(path: Path, data: Any) -> None:
+    """Write ``data`` as indented JSON to ``path``, whole or not at all."""
     text = json.dumps(data, indent=2, allow_nan=True) + "\n"
     write_atomically(path, lambda stream: stream.write(text.encode()))
 
@@ -165,7 +166,7 @@ def _write_evaluations(out_dir: Path, config: DistillConfig, rows: Sequence[dict
         "rounds": rounds,
         "rows": ordered,
     }
-    _write_json(out_dir / layout.EVALUATIONS_JSON, data)
+    write_json(out_dir / layout.EVALUATIONS_JSON, data)
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=csv_columns(config), lineterminator="\n")
     writer.writeheader()
@@ -205,7 +206,8 @@ def _newest_readable_fit(out_dir: Path, config: DistillConfig) -> tuple[FitState
     return new_fit(config), None
 
 
-def _copy(source: Path, target: Path) -> None:
+def copy_file(source: Path, target: Path) -> None:
+    """Copy ``source`` to ``target``, which is replaced whole or not at all."""
     payload = source.read_bytes()
     write_atomically(target, lambda stream: stream.write(payload))
 
@@ -240,7 +242,7 @@ class _Run:
     def record(self, round_index: int, **entries: Any) -> None:
         """Add entries to the round's record in ``rounds.json`` (the figures of the invocation that did the work)."""
         self.records.setdefault(str(round_index), {"round": round_index}).update(entries)
-        _write_json(self.out_dir / layout.ROUNDS_FILE, self.records)
+        write_json(self.out_dir / layout.ROUNDS_FILE, self.records)
 
     def stopped(self, stop: StopOnSignal, stage: str, checkpoint: Path | None = None) -> DistillInterruptedError:
         assert stop.signal_received_ is not None
@@ -399,7 +401,7 @@ class _Run:
         source = model_path(self.out_dir, selected)
         target = self.out_dir / layout.FINAL_POLICY
         for suffix in (".pt", ".json"):
-            _copy(source.with_suffix(suffix), target.with_suffix(suffix))
+            copy_file(source.with_suffix(suffix), target.with_suffix(suffix))
         model = load_model(target)
         self.say(
             f"saved {target} (round {selected}, {n_parameters(model.net)} parameters, {target.stat().st_size} bytes)"
