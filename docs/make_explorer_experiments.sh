@@ -150,3 +150,17 @@ for seed in "${more_seeds[@]}"; do
 done
 report_heldout "$agents" more_data "$more/" "$renames" paper_objects test_family unseen_meshes
 $python docs/seed_pairs.py --dir "$more" | tee "$more/seed_pairs.txt"
+
+# 8. MaskablePPO fine-tuning (section 1's command, two torch threads as these draws were trained)
+#    from the two more-states draws of the best validation scores, seeds 7 and 1: does it improve
+#    them as it did the shipped net? Scored on the validation episodes only. docs/explorer_more_data/.
+finetuned_agents=""
+for seed in 7 1; do
+    [ -f "runs/finetune_more_s$seed/finetuned.pt" ] || $python -m train.finetune \
+        --init "$more/seed${seed}_distilled.pt" --out "runs/finetune_more_s$seed" --torch-threads 2
+    for suffix in pt json; do
+        cp "runs/finetune_more_s$seed/finetuned.$suffix" "$more/seed${seed}_finetuned.$suffix"
+    done
+    finetuned_agents+="${finetuned_agents:+,}learned:$more/seed${seed}_finetuned.pt"
+done
+score_on_validation "$finetuned_agents" selection_finetune_more "$more/finetuned_validation.csv.gz"
