@@ -164,3 +164,18 @@ for seed in 7 1; do
     finetuned_agents+="${finetuned_agents:+,}learned:$more/seed${seed}_finetuned.pt"
 done
 score_on_validation "$finetuned_agents" selection_finetune_more "$more/finetuned_validation.csv.gz"
+
+# 9. A third round (a second DAgger round, 2,000 more steps) on copies of the more-states runs of
+#    seeds 1, 7 and 2, by resuming them with --rounds 3 (as section 1 extended the shipped run): does
+#    it improve or steady the draws? Each run keeps the round its own validation prefers; their
+#    evaluations.csv files are copied to docs/explorer_more_data/third_round/.
+for seed in 1 7 2; do
+    if [ ! -f "runs/distill_more3_2t_s$seed/models/round02.pt" ]; then
+        rm -rf "runs/distill_more3_2t_s$seed"
+        cp -r "runs/distill_more_2t_s$seed" "runs/distill_more3_2t_s$seed"
+        $python -m train --algo distill --resume --rounds 3 --n-jobs 2 --torch-threads 2 \
+            --out "runs/distill_more3_2t_s$seed"
+    fi
+    mkdir -p "$more/third_round"
+    cp "runs/distill_more3_2t_s$seed/evaluations.csv" "$more/third_round/seed${seed}_evaluations.csv"
+done
