@@ -179,3 +179,15 @@ for seed in 1 7 2; do
     mkdir -p "$more/third_round"
     cp "runs/distill_more3_2t_s$seed/evaluations.csv" "$more/third_round/seed${seed}_evaluations.csv"
 done
+
+# 10. Averaging the weights over the last 1,000 steps of each round's fit (docs/tail_average_refit.py,
+#     which replays the runs' own fits on their shards and checks the replay against their round-1
+#     weights): is a draw's net a noisy point of the constant-rate fit? Seeds 2 and 1, scored on the
+#     validation episodes only. docs/explorer_more_data/tail_average/.
+averaged_agents=""
+for seed in 2 1; do
+    [ -f "$more/tail_average/seed$seed.pt" ] ||
+        $python docs/tail_average_refit.py "runs/distill_more_2t_s$seed" "$more/tail_average/seed$seed.pt"
+    averaged_agents+="${averaged_agents:+,}learned:$more/tail_average/seed$seed.pt"
+done
+score_on_validation "$averaged_agents" selection_tail_average "$more/tail_average/validation.csv.gz"
