@@ -8,7 +8,8 @@
 #      improved the validation score and then the held-out sets, and is the shipped `learned` now.
 # Then what the recipe's draw changes, reported beside them: 3. and 4. the same commands with two
 # torch threads (seeds 0 and 1), 5. the fine-tuning with another seed; and two attempts to narrow
-# that spread, 6. a cosine learning rate, 7. twice the states per round (height-field scans).
+# that spread, 6. a cosine learning rate, 7. twice the states per round (height-field scans); and on
+# that recipe's draws, 8. fine-tuning, 9. a third round, 10. averaged weights, 11. the fit's seed.
 # Run from the repository root after `make install`; the shipped run is trained first where
 # runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
 # the fine-tuning about 10, the scoring under a minute each.
@@ -180,14 +181,27 @@ for seed in 1 7 2; do
     cp "runs/distill_more3_2t_s$seed/evaluations.csv" "$more/third_round/seed${seed}_evaluations.csv"
 done
 
-# 10. Averaging the weights over the last 1,000 steps of each round's fit (docs/tail_average_refit.py,
-#     which replays the runs' own fits on their shards and checks the replay against their round-1
-#     weights): is a draw's net a noisy point of the constant-rate fit? Seeds 2 and 1, scored on the
-#     validation episodes only. docs/explorer_more_data/tail_average/.
+# 10. Averaging the weights over the last 1,000 steps of each round's fit (docs/refit_run.py
+#     --tail-steps, which replays the runs' own fits on their shards and checks the replay against
+#     their round-1 weights): is a draw's net a noisy point of the constant-rate fit? Seeds 2 and 1,
+#     scored on the validation episodes only. docs/explorer_more_data/tail_average/.
 averaged_agents=""
 for seed in 2 1; do
     [ -f "$more/tail_average/seed$seed.pt" ] ||
-        $python docs/tail_average_refit.py "runs/distill_more_2t_s$seed" "$more/tail_average/seed$seed.pt"
+        $python docs/refit_run.py "runs/distill_more_2t_s$seed" "$more/tail_average/seed$seed.pt" --tail-steps 1000
     averaged_agents+="${averaged_agents:+,}learned:$more/tail_average/seed$seed.pt"
 done
 score_on_validation "$averaged_agents" selection_tail_average "$more/tail_average/validation.csv.gz"
+
+# 11. How much of the spread is the fit's? The same states, refitted with another draw's fit seed
+#     (docs/refit_run.py --fit-seed: the initial weights, the held-out split, the batches and flips):
+#     the states of the best draw (seed 7) with fit seeds 4, 0 and 1, and those of the worst (seed 4)
+#     with fit seed 7. Scored on the validation episodes only. docs/explorer_more_data/fit_seed/.
+refit_agents=""
+for pair in 7:4 7:0 7:1 4:7; do
+    data=${pair%:*} fit=${pair#*:}
+    [ -f "$more/fit_seed/data${data}_fit$fit.pt" ] || $python docs/refit_run.py "runs/distill_more_2t_s$data" \
+        "$more/fit_seed/data${data}_fit$fit.pt" --fit-seed "$fit"
+    refit_agents+="${refit_agents:+,}learned:$more/fit_seed/data${data}_fit$fit.pt"
+done
+score_on_validation "$refit_agents" selection_fit_seed "$more/fit_seed/validation.csv.gz"
