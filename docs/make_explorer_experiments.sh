@@ -196,9 +196,9 @@ score_on_validation "$averaged_agents" selection_tail_average "$more/tail_averag
 # 11. How much of the spread is the fit's? The same states, refitted with another draw's fit seed
 #     (docs/refit_run.py --fit-seed: the initial weights, the held-out split, the batches and flips):
 #     the states of the best draw (seed 7) with fit seeds 4, 0 and 1, and those of the worst (seed 4)
-#     with fit seed 7. Scored on the validation episodes only. docs/explorer_more_data/fit_seed/.
+#     with fit seeds 7, 0 and 1. Scored on the validation episodes only. docs/explorer_more_data/fit_seed/.
 refit_agents=""
-for pair in 7:4 7:0 7:1 4:7; do
+for pair in 7:4 7:0 7:1 4:7 4:0 4:1; do
     data=${pair%:*} fit=${pair#*:}
     [ -f "$more/fit_seed/data${data}_fit$fit.pt" ] || $python docs/refit_run.py "runs/distill_more_2t_s$data" \
         "$more/fit_seed/data${data}_fit$fit.pt" --fit-seed "$fit"
