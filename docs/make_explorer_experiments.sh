@@ -9,7 +9,8 @@
 # Then what the recipe's draw changes, reported beside them: 3. and 4. the same commands with two
 # torch threads (seeds 0 and 1), 5. the fine-tuning with another seed; and two attempts to narrow
 # that spread, 6. a cosine learning rate, 7. twice the states per round (height-field scans); and on
-# that recipe's draws, 8. fine-tuning, 9. a third round, 10. averaged weights, 11. the fit's seed.
+# that recipe's draws, 8. fine-tuning, 9. a third round, 10. averaged weights, 11. the fit's seed,
+# 12. a choice among two fits in every round.
 # Run from the repository root after `make install`; the shipped run is trained first where
 # runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
 # the fine-tuning about 10, the scoring under a minute each.
@@ -205,3 +206,32 @@ for pair in 7:4 7:0 7:1 4:7 4:0 4:1; do
     refit_agents+="${refit_agents:+,}learned:$more/fit_seed/data${data}_fit$fit.pt"
 done
 score_on_validation "$refit_agents" selection_fit_seed "$more/fit_seed/validation.csv.gz"
+
+# 12. Choosing among fits (docs/fit_candidates.py): in each round, two fits of the same states from
+#     the same start (candidate 0 the run's own fit seed, candidate 1 another), the one of the lower
+#     score on the run's own validation episodes kept and, after round 0, used to collect round 1
+#     (collected again where it is not the run's own). On the eight more-states draws (seeds 0 to
+#     7). Since the choice read the episodes of runs 0 and 1 on random:1000-1009, every net is
+#     scored on other train-family shapes, random:1010-1029 (2 runs each), never trained or chosen
+#     on: the draws of section 7, the nets chosen here, and gpc. docs/explorer_more_data/fit_candidates/.
+second_validation=(--objects random:1010-1029 --runs 2 --contacts 150 --jobs 2)
+candidates_dir=$more/fit_candidates
+mkdir -p "$candidates_dir"
+candidate_agents="gpc" paired=()
+for seed in "${more_seeds[@]}"; do
+    [ -f "runs/fitcand/k2_s$seed/policy.pt" ] || $python docs/fit_candidates.py "runs/distill_more_2t_s$seed" \
+        "runs/fitcand/k2_s$seed" --candidates 2 --n-jobs 2 --torch-threads 2
+    for suffix in pt json; do
+        cp "runs/fitcand/k2_s$seed/policy.$suffix" "$candidates_dir/seed${seed}_k2.$suffix"
+    done
+    cp "runs/fitcand/k2_s$seed/candidates.json" "$candidates_dir/seed${seed}_candidates.json"
+    candidate_agents+=",learned:$more/seed${seed}_distilled.pt"
+    # where both rounds kept candidate 0, the net is the draw's own file: it is scored once
+    if ! cmp -s "$candidates_dir/seed${seed}_k2.pt" "$more/seed${seed}_distilled.pt"; then
+        candidate_agents+=",learned:$candidates_dir/seed${seed}_k2.pt"
+        paired+=(--paired "learned:$more/seed${seed}_distilled.pt=learned:$candidates_dir/seed${seed}_k2.pt")
+    fi
+done
+$bench "${second_validation[@]}" --agents "$candidate_agents" --out results/second_validation_fit_candidates
+$python docs/selection_score.py results/second_validation_fit_candidates/results.csv "${paired[@]}"
+gzip -9 -n -c results/second_validation_fit_candidates/results.csv > "$candidates_dir/second_validation.csv.gz"
