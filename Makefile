@@ -43,10 +43,11 @@ explorer: install
 
 # A from-scratch explorer by another recipe than the shipped nets' (train/hyperparams/distill_more_data.yml:
 # twice the states per round, training shapes scanned by the height field; two torch threads; no
-# fine-tuning): two draws (seeds 0 and 1), the one of the lower validation score shipped as
-# runs/distill_fast/policy.pt (19.5 minutes on a fresh clone here, the install included; each
-# further seed about 9 more: EXPLORER_SEEDS="0 1 2" takes the best of three). README, "Learned explorers".
-EXPLORER_SEEDS ?= 0 1
+# fine-tuning): three draws (seeds 0, 1 and 2), the one of the lowest validation score shipped as
+# runs/distill_fast/policy.pt (20.5 minutes on a fresh clone here, the install included, when the
+# machine was quick; about 28.5 when it was slower; each seed 6 to 9 minutes, so EXPLORER_SEEDS="0 1"
+# takes the better of two in less). README, "Learned explorers".
+EXPLORER_SEEDS ?= 0 1 2
 explorer-fast: install
 	$(PY) -m train.best_of_seeds --config train/hyperparams/distill_more_data.yml --seeds $(EXPLORER_SEEDS) \
 		--n-jobs 2 --torch-threads 2 --out runs/distill_fast

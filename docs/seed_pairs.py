@@ -1,7 +1,8 @@
 """How often the better of two draws, chosen on validation, beats gpc on the held-out sets.
 
-``make explorer-fast`` (``python -m train.best_of_seeds --seeds 0 1``) distils two draws of
-``train/hyperparams/distill_more_data.yml`` and ships the one of the lower validation score. This
+``python -m train.best_of_seeds --seeds 0 1`` distils two draws of
+``train/hyperparams/distill_more_data.yml`` and ships the one of the lower validation score
+(``make explorer-fast`` takes three, seeds 0 to 2). This
 reads the draws already made (``docs/explorer_more_data/``: ``validation.csv.gz`` on the
 validation shapes, ``<set>.csv.gz`` on each held-out set) and ``gpc``'s runs on the same episodes
 (``docs/finetuned_<set>/results.csv.gz``), and prints:

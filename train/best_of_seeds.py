@@ -3,7 +3,8 @@
 Why: a distillation's explorer depends on its draw (its seed) more than on most of its
 settings. Eight draws of ``train/hyperparams/distill_more_data.yml`` scored 1.147 to 1.453 mm on
 the validation shapes (gpc 1.323), and four of them beat gpc at 50 and 150 contacts on every
-held-out set; the better of two by this module's choice did in 22 of the 28 pairs (README,
+held-out set; the better of two by this module's choice did in 22 of the 28 pairs, the best of
+three in 52 of the 56 triples (README,
 "Learned explorers"; ``docs/seed_pairs.py``). Choosing among draws on the validation shapes
 is the same model selection a run already makes among its rounds (:mod:`train.distill.evaluate`);
 the held-out sets are never read for it.
@@ -249,7 +250,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Distil one explorer per seed (python -m train --algo distill), score each on the config's "
         "validation shapes, and ship the best as OUT/policy.pt.",
         epilog="Example: python -m train.best_of_seeds --config train/hyperparams/distill_more_data.yml "
-        "--seeds 0 1 --n-jobs 2 --torch-threads 2 --out runs/distill_fast. Run the same command again to "
+        "--seeds 0 1 2 --n-jobs 2 --torch-threads 2 --out runs/distill_fast. Run the same command again to "
         "continue after an interruption.",
     )
     p.add_argument(
