@@ -235,3 +235,10 @@ done
 $bench "${second_validation[@]}" --agents "$candidate_agents" --out results/second_validation_fit_candidates
 $python docs/selection_score.py results/second_validation_fit_candidates/results.csv "${paired[@]}"
 gzip -9 -n -c results/second_validation_fit_candidates/results.csv > "$candidates_dir/second_validation.csv.gz"
+# The shipped nets on the same episodes, for reference (measured after the choice above).
+$bench "${second_validation[@]}" --agents learned,learned:agents/policies/distilled_explorer.pt \
+    --out results/second_validation_shipped
+$python docs/selection_score.py results/second_validation_shipped/results.csv \
+    results/second_validation_fit_candidates/results.csv --paired gpc=learned \
+    --paired "learned:$more/seed1_distilled.pt=learned"
+gzip -9 -n -c results/second_validation_shipped/results.csv > "$candidates_dir/second_validation_shipped.csv.gz"
