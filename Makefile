@@ -45,7 +45,7 @@ explorer: install
 # twice the states per round, training shapes scanned by the height field; two torch threads; no
 # fine-tuning): three draws (seeds 0, 1 and 2), the one of the lowest validation score shipped as
 # runs/distill_fast/policy.pt (20.5 minutes on a fresh clone here, the install included, when the
-# machine was quick; about 28.5 when it was slower; each seed 6 to 9 minutes, so EXPLORER_SEEDS="0 1"
+# machine was quick; about 28 min 40 s when it was slower; each seed 6 to 9 minutes, so EXPLORER_SEEDS="0 1"
 # takes the better of two in less). README, "Learned explorers".
 EXPLORER_SEEDS ?= 0 1 2
 explorer-fast: install
