@@ -137,13 +137,14 @@ distill_seeds() {
 distill_seeds train/hyperparams/distill_cosine.yml distill_cosine_2t docs/explorer_cosine 0 1
 
 # 7. Twice the states per round, each training shape scanned by the height field
-#    (train/hyperparams/distill_more_data.yml), two torch threads, seeds 0 to 7, distillation only:
-#    do more states narrow the spread, and how often does the better of two draws by validation
-#    (make explorer-fast: python -m train.best_of_seeds --seeds 0 1) beat gpc? Scored on the
+#    (train/hyperparams/distill_more_data.yml), two torch threads, seeds 0 to 9 (8 and 9 added after
+#    make explorer-fast took three draws, to check that choice on more draws), distillation only:
+#    do more states narrow the spread, and how often does the best of two or three draws by
+#    validation (make explorer-fast: python -m train.best_of_seeds --seeds 0 1 2) beat gpc? Scored on the
 #    validation episodes, then, reported only, on the held-out sets; docs/seed_pairs.py reads
 #    both (seed_pairs.txt). docs/explorer_more_data/.
 more=docs/explorer_more_data
-more_seeds=(0 1 2 3 4 5 6 7)
+more_seeds=(0 1 2 3 4 5 6 7 8 9)
 distill_seeds train/hyperparams/distill_more_data.yml distill_more_2t "$more" "${more_seeds[@]}"
 agents="" renames=""
 for seed in "${more_seeds[@]}"; do
@@ -218,7 +219,7 @@ second_validation=(--objects random:1010-1029 --runs 2 --contacts 150 --jobs 2)
 candidates_dir=$more/fit_candidates
 mkdir -p "$candidates_dir"
 candidate_agents="gpc" paired=()
-for seed in "${more_seeds[@]}"; do
+for seed in 0 1 2 3 4 5 6 7; do
     [ -f "runs/fitcand/k2_s$seed/policy.pt" ] || $python docs/fit_candidates.py "runs/distill_more_2t_s$seed" \
         "runs/fitcand/k2_s$seed" --candidates 2 --n-jobs 2 --torch-threads 2
     for suffix in pt json; do
