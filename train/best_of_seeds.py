@@ -1,10 +1,10 @@
 """The best of several distillation draws: ``python -m train.best_of_seeds --seeds 0 1 --out DIR``.
 
 Why: a distillation's explorer depends on its draw (its seed) more than on most of its
-settings. Eight draws of ``train/hyperparams/distill_more_data.yml`` scored 1.147 to 1.453 mm on
-the validation shapes (gpc 1.323), and four of them beat gpc at 50 and 150 contacts on every
-held-out set; the better of two by this module's choice did in 22 of the 28 pairs, the best of
-three in 52 of the 56 triples (README,
+settings. Ten draws of ``train/hyperparams/distill_more_data.yml`` scored 1.147 to 1.503 mm on
+the validation shapes (gpc 1.323), and five of them beat gpc at 50 and 150 contacts on every
+held-out set; the better of two by this module's choice did in 35 of the 45 pairs, the best of
+three in 110 of the 120 triples (README,
 "Learned explorers"; ``docs/seed_pairs.py``). Choosing among draws on the validation shapes
 is the same model selection a run already makes among its rounds (:mod:`train.distill.evaluate`);
 the held-out sets are never read for it.
