@@ -236,6 +236,8 @@ done
 $bench "${second_validation[@]}" --agents "$candidate_agents" --out results/second_validation_fit_candidates
 $python docs/selection_score.py results/second_validation_fit_candidates/results.csv "${paired[@]}"
 gzip -9 -n -c results/second_validation_fit_candidates/results.csv > "$candidates_dir/second_validation.csv.gz"
+# Do the draws' validation scores agree with these shapes (rank correlation, pairs, picks)?
+$python docs/second_validation.py
 # The shipped nets on the same episodes, for reference (measured after the choice above).
 $bench "${second_validation[@]}" --agents learned,learned:agents/policies/distilled_explorer.pt \
     --out results/second_validation_shipped
