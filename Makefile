@@ -32,14 +32,18 @@ typecheck: install
 bench: install
 	$(PY) benchmarks/bench_env.py
 
-# The shipped explorer from scratch: distillation, then MaskablePPO fine-tuning (README, "Learned explorers").
+# The shipped explorer from scratch: distillation, then MaskablePPO fine-tuning, 20,480 steps and then
+# resumed to 40,448, as the shipped net was trained (README, "Learned explorers").
 # EXPLORER_TORCH_THREADS: torch's threads for the fits and updates (nothing else runs then). The
-# weights depend on it: 1 reproduces the shipped nets bit for bit (about 32 min here), 2 trains a
-# different draw of the same recipe in about 22 min.
+# weights depend on it: 1 reproduces the shipped nets bit for bit (about 40 min here: the first two
+# commands took 32 min 20 s on a fresh clone, the resume 7 min 15 s), 2 trains a different draw of
+# the same recipe (its first two commands took 22 min).
 EXPLORER_TORCH_THREADS ?= 1
 explorer: install
 	$(PY) -m train --algo distill --n-jobs 2 --torch-threads $(EXPLORER_TORCH_THREADS) --out runs/distill
 	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune --torch-threads $(EXPLORER_TORCH_THREADS)
+	$(PY) -m train.finetune --init runs/distill/policy.pt --out runs/finetune --torch-threads $(EXPLORER_TORCH_THREADS) \
+		--timesteps 40000 --resume
 
 # A from-scratch explorer by another recipe than the shipped nets' (train/hyperparams/distill_more_data.yml:
 # twice the states per round, training shapes scanned by the height field; two torch threads; no

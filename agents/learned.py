@@ -40,8 +40,10 @@ PPO_POLICY = Path(__file__).resolve().parent / "policies" / "ppo_tactile.pt"
 #: (``agents/policies/distilled_explorer.yml`` is its run's record); ``learned:agents/policies/distilled_explorer.pt``.
 DISTILLED_POLICY = Path(__file__).resolve().parent / "policies" / "distilled_explorer.pt"
 
-#: The distilled explorer fine-tuned by MaskablePPO (``python -m train.finetune``; its JSON records
-#: both trainings); ``learned:agents/policies/finetuned_explorer.pt``.
+#: The distilled explorer fine-tuned by MaskablePPO (``python -m train.finetune``: 20,480 steps, then
+#: resumed to 40,448; its JSON records the distillation and the resumed run's arguments);
+#: ``learned:agents/policies/finetuned_explorer.pt``. The 20,480-step net, shipped before, is
+#: ``learned:agents/policies/finetuned_explorer_20k_steps.pt``.
 FINETUNED_POLICY = Path(__file__).resolve().parent / "policies" / "finetuned_explorer.pt"
 
 #: The explorer shipped with the package (``learned`` without a path), a file that runs no code when loaded.

@@ -73,22 +73,26 @@ for name in distilled_paper_objects distilled_test_family distilled_noise_1mm di
 done
 
 # The shipped explorer (`learned` with no path): the distilled one fine-tuned by MaskablePPO
-# (python -m train.finetune), on the same seeds, merged beside the fixed agents and the distilled
-# net measured above.
-$bench --objects all --agents learned "${common[@]}" --out results/finetuned_alone_paper_objects
-$bench --objects "$test_family" --agents learned "${common[@]}" --out results/finetuned_alone_test_family
-$bench --objects "$(.venv/bin/python docs/unseen_meshes.py)" --agents learned "${common[@]}" \
+# (python -m train.finetune, 20,480 steps, then resumed to 40,448), and the 20,480-step net shipped
+# before it, on the same seeds, merged beside the fixed agents and the distilled net measured above.
+# (The committed finetuned_20k rows were run as `learned` when that net was shipped.)
+finetuned_20k="learned:agents/policies/finetuned_explorer_20k_steps.pt"
+$bench --objects all --agents "learned,$finetuned_20k" "${common[@]}" --out results/finetuned_alone_paper_objects
+$bench --objects "$test_family" --agents "learned,$finetuned_20k" "${common[@]}" \
+    --out results/finetuned_alone_test_family
+$bench --objects "$(.venv/bin/python docs/unseen_meshes.py)" --agents "learned,$finetuned_20k" "${common[@]}" \
     --out results/finetuned_alone_unseen_meshes
-$bench --objects all --agents learned "${common[@]}" --out results/finetuned_alone_noise_1mm \
+$bench --objects all --agents "learned,$finetuned_20k" "${common[@]}" --out results/finetuned_alone_noise_1mm \
     --env-kwargs contact_noise_m=0.001
-$bench --objects all --agents learned "${common[@]}" --out results/finetuned_alone_random_pose \
+$bench --objects all --agents "learned,$finetuned_20k" "${common[@]}" --out results/finetuned_alone_random_pose \
     --env-kwargs random_pose=True
 for name in paper_objects test_family noise_1mm random_pose; do
     $merge "docs/finetuned_$name" "docs/distilled_$name/results.csv.gz" "results/finetuned_alone_$name/results.csv" \
-        --rename learned=finetuned
+        --rename learned=finetuned "$finetuned_20k=finetuned_20k"
 done
 $merge docs/finetuned_unseen_meshes results/unseen_meshes_benchmark/results.csv \
-    results/finetuned_alone_unseen_meshes/results.csv --rename learned=finetuned "$distilled=distilled"
+    results/finetuned_alone_unseen_meshes/results.csv --rename learned=finetuned "$distilled=distilled" \
+    "$finetuned_20k=finetuned_20k"
 for name in finetuned_paper_objects finetuned_test_family finetuned_unseen_meshes finetuned_noise_1mm \
     finetuned_random_pose; do
     gzip -9 -n -f "docs/$name/results.csv"

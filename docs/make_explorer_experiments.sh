@@ -5,12 +5,13 @@
 #   1. two more DAgger rounds of its run (train/hyperparams/distill.yml, seed 0), by
 #      resuming a copy of it with --rounds 4; the run keeps the round its own validation prefers;
 #   2. MaskablePPO fine-tuning from that net, 20,000 steps (python -m train.finetune); it
-#      improved the validation score and then the held-out sets, and is the shipped `learned` now.
+#      improved the validation score and then the held-out sets, and was shipped (resumed to 40,448
+#      steps since, section 13, it is the shipped `learned` now).
 # Then what the recipe's draw changes, reported beside them: 3. and 4. the same commands with two
 # torch threads (seeds 0 and 1), 5. the fine-tuning with another seed; and two attempts to narrow
 # that spread, 6. a cosine learning rate, 7. twice the states per round (height-field scans); and on
 # that recipe's draws, 8. fine-tuning, 9. a third round, 10. averaged weights, 11. the fit's seed,
-# 12. a choice among two fits in every round.
+# 12. a choice among two fits in every round; and 13. a longer fine-tuning of the shipped net.
 # Run from the repository root after `make install`; the shipped run is trained first where
 # runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
 # the fine-tuning about 10, the scoring under a minute each.
@@ -28,9 +29,9 @@ if [ ! -f runs/distill_pool_4rounds/policy.pt ] || [ ! -d runs/distill_pool_4rou
 fi
 cp runs/distill_pool_4rounds/policy.pt results/candidates/extended_round2.pt
 cp runs/distill_pool_4rounds/policy.json results/candidates/extended_round2.json
-[ -f runs/finetune/finetuned.pt ] || $python -m train.finetune --init runs/distill_pool/policy.pt --out runs/finetune
+[ -f runs/finetune_20k/finetuned.pt ] || $python -m train.finetune --init runs/distill_pool/policy.pt --out runs/finetune_20k
 $bench "${validation[@]}" --agents learned:results/candidates/extended_round2.pt --out results/selection_extended
-$bench "${validation[@]}" --agents learned:runs/finetune/finetuned.pt --out results/selection_finetune
+$bench "${validation[@]}" --agents learned:runs/finetune_20k/finetuned.pt --out results/selection_finetune
 # The net both started from (`learned` until the fine-tuned one was shipped) and gpc on the same
 # episodes, scored beside them; docs/explorer_selection/ holds the three results files.
 $bench "${validation[@]}" --agents learned:agents/policies/distilled_explorer.pt,gpc --out results/selection_distilled
@@ -238,10 +239,46 @@ $python docs/selection_score.py results/second_validation_fit_candidates/results
 gzip -9 -n -c results/second_validation_fit_candidates/results.csv > "$candidates_dir/second_validation.csv.gz"
 # Do the draws' validation scores agree with these shapes (rank correlation, pairs, picks)?
 $python docs/second_validation.py
-# The shipped nets on the same episodes, for reference (measured after the choice above).
-$bench "${second_validation[@]}" --agents learned,learned:agents/policies/distilled_explorer.pt \
+# The shipped nets on the same episodes, for reference (measured after the choice above). The
+# committed file names the fine-tuned net `learned`: it was run when the 20,480-step net was shipped.
+shipped_then=learned:agents/policies/finetuned_explorer_20k_steps.pt
+$bench "${second_validation[@]}" --agents "$shipped_then,learned:agents/policies/distilled_explorer.pt" \
     --out results/second_validation_shipped
 $python docs/selection_score.py results/second_validation_shipped/results.csv \
-    results/second_validation_fit_candidates/results.csv --paired gpc=learned \
-    --paired "learned:$more/seed1_distilled.pt=learned"
+    results/second_validation_fit_candidates/results.csv --paired "gpc=$shipped_then" \
+    --paired "learned:$more/seed1_distilled.pt=$shipped_then"
 gzip -9 -n -c results/second_validation_shipped/results.csv > "$candidates_dir/second_validation_shipped.csv.gz"
+
+# 13. Longer fine-tuning: section 1's fine-tuning run (20,480 steps) resumed to 40,000 steps
+#     (`python -m train.finetune --resume --timesteps 40000`; the resume seeds the envs and torch
+#     again, so it is not the same as one 40,000-step run). Its checkpoints every 5,120 steps are
+#     scored on the validation episodes, and the 20,480- and 40,448-step nets on section 12's second
+#     validation set. It improved both, so it is the shipped `learned` now
+#     (agents/policies/finetuned_explorer.pt; the 20,480-step net, shipped before, stays as
+#     agents/policies/finetuned_explorer_20k_steps.pt); docs/make_benchmarks.sh measures it on the
+#     held-out sets. `make explorer` runs the same two fine-tuning commands. docs/explorer_finetune_long/.
+long=runs/finetune_long
+long_docs=docs/explorer_finetune_long
+if [ ! -f "$long/finetuned.pt" ]; then
+    rm -rf "$long"
+    mkdir -p "$long/checkpoints"
+    # the 20,480-step checkpoint alone, so that the resume starts there whatever else runs/finetune_20k holds
+    cp runs/finetune_20k/checkpoints/model_20480_steps.zip "$long/checkpoints/"
+    $python -m train.finetune --init runs/distill_pool/policy.pt --out "$long" --timesteps 40000 --resume
+fi
+mkdir -p results/finetune_long_nets "$long_docs"
+checkpoint_agents=""
+for steps in 10240 15360 20480 25600 30720 35840 40448; do
+    checkpoint=runs/finetune_20k/checkpoints/model_${steps}_steps.zip
+    [ "$steps" -gt 20480 ] && checkpoint=$long/checkpoints/model_${steps}_steps.zip
+    [ -f "results/finetune_long_nets/steps_$steps.pt" ] || $python docs/export_checkpoint.py "$checkpoint" \
+        runs/distill_pool/policy.pt "results/finetune_long_nets/steps_$steps.pt"
+    checkpoint_agents+="${checkpoint_agents:+,}learned:results/finetune_long_nets/steps_$steps.pt"
+done
+score_on_validation "$checkpoint_agents" selection_finetune_long "$long_docs/checkpoints_validation.csv.gz"
+$bench "${second_validation[@]}" \
+    --agents learned:results/finetune_long_nets/steps_20480.pt,learned:results/finetune_long_nets/steps_40448.pt \
+    --out results/second_validation_finetune_long
+$python docs/selection_score.py results/second_validation_finetune_long/results.csv \
+    --paired learned:results/finetune_long_nets/steps_20480.pt=learned:results/finetune_long_nets/steps_40448.pt
+gzip -9 -n -c results/second_validation_finetune_long/results.csv > "$long_docs/second_validation.csv.gz"
