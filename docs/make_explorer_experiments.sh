@@ -282,3 +282,23 @@ $bench "${second_validation[@]}" \
 $python docs/selection_score.py results/second_validation_finetune_long/results.csv \
     --paired learned:results/finetune_long_nets/steps_20480.pt=learned:results/finetune_long_nets/steps_40448.pt
 gzip -9 -n -c results/second_validation_finetune_long/results.csv > "$long_docs/second_validation.csv.gz"
+# Then once more, from the 40,448-step checkpoint to 80,000 steps (80,384 trained; 16 min with this
+# project's tests beside it for 5): its checkpoints about every 10,000 steps on the validation
+# episodes. None scores better than the 40,448-step net, so it was not run further.
+long80=runs/finetune_80k
+if [ ! -f "$long80/finetuned.pt" ]; then
+    rm -rf "$long80"
+    mkdir -p "$long80/checkpoints"
+    cp "$long/checkpoints/model_40448_steps.zip" "$long80/checkpoints/"
+    $python -m train.finetune --init runs/distill_pool/policy.pt --out "$long80" --timesteps 80000 --resume
+fi
+checkpoint_agents=""
+for steps in 50688 60928 71168 80384; do
+    [ -f "results/finetune_long_nets/steps_$steps.pt" ] || $python docs/export_checkpoint.py \
+        "$long80/checkpoints/model_${steps}_steps.zip" runs/distill_pool/policy.pt "results/finetune_long_nets/steps_$steps.pt"
+    checkpoint_agents+="${checkpoint_agents:+,}learned:results/finetune_long_nets/steps_$steps.pt"
+done
+$bench "${validation[@]}" --agents "$checkpoint_agents" --out results/selection_finetune_80k
+$python docs/selection_score.py results/selection_finetune_80k/results.csv results/selection_finetune_long/results.csv \
+    --paired learned:results/finetune_long_nets/steps_40448.pt=learned:results/finetune_long_nets/steps_80384.pt
+gzip -9 -n -c results/selection_finetune_80k/results.csv > "$long_docs/checkpoints_80k_validation.csv.gz"
