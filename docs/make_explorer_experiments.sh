@@ -251,7 +251,7 @@ gzip -9 -n -c results/second_validation_shipped/results.csv > "$candidates_dir/s
 
 # 13. Longer fine-tuning: section 1's fine-tuning run (20,480 steps) resumed to 40,000 steps
 #     (`python -m train.finetune --resume --timesteps 40000`; the resume seeds the envs and torch
-#     again, so it is not the same as one 40,000-step run). Its checkpoints every 5,120 steps are
+#     again and starts new episodes, so one 40,000-step run would take another path). Its checkpoints every 5,120 steps are
 #     scored on the validation episodes, and the 20,480- and 40,448-step nets on section 12's second
 #     validation set. It improved both, so it is the shipped `learned` now
 #     (agents/policies/finetuned_explorer.pt; the 20,480-step net, shipped before, stays as
