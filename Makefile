@@ -35,9 +35,9 @@ bench: install
 # The shipped explorer from scratch: distillation, then MaskablePPO fine-tuning, 20,480 steps and then
 # resumed to 40,448, as the shipped net was trained (README, "Learned explorers").
 # EXPLORER_TORCH_THREADS: torch's threads for the fits and updates (nothing else runs then). The
-# weights depend on it: 1 reproduces the shipped nets bit for bit (about 40 min here: the first two
-# commands took 32 min 20 s on a fresh clone, the resume 7 min 15 s), 2 trains a different draw of
-# the same recipe (its first two commands took 22 min).
+# weights depend on it: 1 reproduces the shipped nets bit for bit (23 min 10 s on a fresh clone here,
+# the install done before; up to about 40 min at a slower hour), 2 trains a different draw of the
+# same recipe (its first two commands took 22 min).
 EXPLORER_TORCH_THREADS ?= 1
 explorer: install
 	$(PY) -m train --algo distill --n-jobs 2 --torch-threads $(EXPLORER_TORCH_THREADS) --out runs/distill
