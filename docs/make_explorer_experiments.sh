@@ -251,12 +251,13 @@ gzip -9 -n -c results/second_validation_shipped/results.csv > "$candidates_dir/s
 
 # 13. Longer fine-tuning: section 1's fine-tuning run (20,480 steps) resumed to 40,000 steps
 #     (`python -m train.finetune --resume --timesteps 40000`; the resume seeds the envs and torch
-#     again and starts new episodes, so one 40,000-step run would take another path). Its checkpoints every 5,120 steps are
-#     scored on the validation episodes, and the 20,480- and 40,448-step nets on section 12's second
-#     validation set. It improved both, so it is the shipped `learned` now
+#     again and starts new episodes, so one 40,000-step run would take another path). Its
+#     checkpoints every 5,120 steps are scored on the validation episodes, and the 20,480- and
+#     40,448-step nets on section 12's second validation set. It improved both, and then the
+#     held-out sets (docs/make_benchmarks.sh), so it is the shipped `learned` now
 #     (agents/policies/finetuned_explorer.pt; the 20,480-step net, shipped before, stays as
-#     agents/policies/finetuned_explorer_20k_steps.pt); docs/make_benchmarks.sh measures it on the
-#     held-out sets. `make explorer` runs the same two fine-tuning commands. docs/explorer_finetune_long/.
+#     agents/policies/finetuned_explorer_20k_steps.pt). `make explorer` runs the same two
+#     fine-tuning commands. docs/explorer_finetune_long/.
 long=runs/finetune_long
 long_docs=docs/explorer_finetune_long
 if [ ! -f "$long/finetuned.pt" ]; then
