@@ -19,7 +19,7 @@ FAST = {"object": "arch", "ground_truth_spacing_m": 0.02}
 
 
 def _arguments(**changes):
-    values = {"temperature_mm": 0.1, "learning_rate": 1e-4, "n_steps": 64, "seed": 0}
+    values = {"temperature_mm": 0.1, "learning_rate": 1e-4, "gamma": 0.99, "n_steps": 64, "seed": 0}
     return argparse.Namespace(**{**values, **changes})
 
 
@@ -50,6 +50,8 @@ def test_bad_arguments_are_usage_errors(tmp_path, capsys):
         (["--out", str(tmp_path / "b"), "--resume"], "nothing to resume"),
         (["--out", str(tmp_path / "c"), "--temperature-mm", "0"], "must be positive"),
         (["--out", str(tmp_path / "d"), "--torch-threads", "0"], "--torch-threads"),
+        (["--out", str(tmp_path / "e"), "--gamma", "0"], "--gamma must be in (0, 1]"),
+        (["--out", str(tmp_path / "f"), "--gamma", "1.5"], "--gamma must be in (0, 1]"),
     ]:
         with pytest.raises(SystemExit) as stopped:
             finetune.main(argv)
@@ -72,7 +74,7 @@ def test_updates_run_on_their_threads_and_rollouts_on_one():
 
 
 @pytest.mark.slow
-def test_a_short_run_writes_an_explorer_that_loads_and_resumes(tmp_path):
+def test_a_short_run_writes_an_explorer_that_loads_and_resumes(tmp_path, capsys):
     out = tmp_path / "run"
     common = ["--out", str(out), "--objects", "random:0", "--n-envs", "1", "--n-steps", "64", "--no-progress-bar"]
     finetune.main([*common, "--timesteps", "64"])
@@ -81,4 +83,10 @@ def test_a_short_run_writes_an_explorer_that_loads_and_resumes(tmp_path):
     assert description["finetune"]["timesteps_trained"] == 64
     assert description["config"]["objects"] == load_model(DISTILLED_POLICY).description["training"]["config"]["objects"]
     finetune.main([*common, "--timesteps", "128", "--resume"])
+    assert load_model(out / "finetuned.pt").description["training"]["finetune"]["timesteps_trained"] == 128
+    # A setting other than the run's is refused, not ignored.
+    with pytest.raises(SystemExit) as stopped:
+        finetune.main([*common, "--timesteps", "192", "--resume", "--gamma", "0.9"])
+    assert stopped.value.code == 2
+    assert "made with --gamma 0.99 (given 0.9)" in capsys.readouterr().err
     assert load_model(out / "finetuned.pt").description["training"]["finetune"]["timesteps_trained"] == 128

@@ -158,6 +158,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--n-steps", type=integer_argument(2, 100_000), default=256, help="rollout steps per env")
     parser.add_argument("--temperature-mm", type=float, default=0.1, help="the logits are scores / this [mm]")
     parser.add_argument("--learning-rate", type=float, default=1e-4)
+    parser.add_argument(
+        "--gamma", type=float, default=0.99, help="PPO's discount of the rewards (RMSE reductions [mm]), in (0, 1]"
+    )
     parser.add_argument("--seed", type=integer_argument(0), default=0)
     parser.add_argument(
         "--torch-threads",
@@ -175,6 +178,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if not args.temperature_mm > 0.0 or not args.learning_rate > 0.0:
         parser.error("--temperature-mm and --learning-rate must be positive numbers")
+    if not 0.0 < args.gamma <= 1.0:
+        parser.error(f"--gamma must be in (0, 1], got {args.gamma}")
     specs = expand_object_specs(args.objects)
     if not all(train_family_shape(spec) is not None for spec in specs):
         parser.error(
@@ -194,7 +199,9 @@ def main(argv: list[str] | None = None) -> None:
     with StopOnSignal(verbose=1) as stop:
         try:
             if args.resume:
-                model, start_from = load_newest_readable(MaskablePPO, found, env=envs, device="cpu")
+                loaded_model, start_from = load_newest_readable(MaskablePPO, found, env=envs, device="cpu")
+                model = cast(MaskablePPO, loaded_model)
+                _check_resumed_settings(model, args, parser)
                 print(f"resuming from {start_from} at {model.num_timesteps} steps")
             else:
                 model = _new_model(loaded, envs, args)
@@ -247,6 +254,19 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{model.num_timesteps} steps; wrote {path} (play it with learned:{path})")
 
 
+def _check_resumed_settings(model: MaskablePPO, args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """A resumed run keeps the settings it was made with: a different one given is an error, not ignored."""
+    made_with = {
+        "--gamma": (model.gamma, args.gamma),
+        "--learning-rate": (model.learning_rate, args.learning_rate),
+        "--n-steps": (model.n_steps, args.n_steps),
+        "--temperature-mm": (model.policy.features_extractor.temperature_mm, args.temperature_mm),
+    }
+    differing = [f"{option} {saved} (given {given})" for option, (saved, given) in made_with.items() if saved != given]
+    if differing:
+        parser.error(f"the run to resume was made with {', '.join(differing)}; pass the same values to resume it")
+
+
 def _new_model(loaded: Any, envs: VecEnv, args: argparse.Namespace) -> MaskablePPO:
     net = AcquisitionNet(**loaded.net.config)
     net.load_state_dict(loaded.net.state_dict())
@@ -268,7 +288,7 @@ def _new_model(loaded: Any, envs: VecEnv, args: argparse.Namespace) -> MaskableP
         n_steps=args.n_steps,
         batch_size=128,
         n_epochs=2,
-        gamma=0.99,
+        gamma=args.gamma,
         gae_lambda=0.95,
         clip_range=0.1,
         ent_coef=0.0,
