@@ -11,7 +11,8 @@
 # torch threads (seeds 0 and 1), 5. the fine-tuning with another seed; and two attempts to narrow
 # that spread, 6. a cosine learning rate, 7. twice the states per round (height-field scans); and on
 # that recipe's draws, 8. fine-tuning, 9. a third round, 10. averaged weights, 11. the fit's seed,
-# 12. a choice among two fits in every round; and 13. a longer fine-tuning of the shipped net.
+# 12. a choice among two fits in every round; 13. a longer fine-tuning of the shipped net; and
+# 14. its discount (gamma) changed.
 # Run from the repository root after `make install`; the shipped run is trained first where
 # runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
 # the fine-tuning about 10, the scoring under a minute each.
@@ -303,3 +304,29 @@ $bench "${validation[@]}" --agents "$checkpoint_agents" --out results/selection_
 $python docs/selection_score.py results/selection_finetune_80k/results.csv results/selection_finetune_long/results.csv \
     --paired learned:results/finetune_long_nets/steps_40448.pt=learned:results/finetune_long_nets/steps_80384.pt
 gzip -9 -n -c results/selection_finetune_80k/results.csv > "$long_docs/checkpoints_80k_validation.csv.gz"
+
+# 14. The fine-tuning's discount: section 13's two commands (20,000 steps, then resumed to 40,000;
+#     the shipped net's path) from the shipped distilled net with --gamma 0.95 instead of 0.99, to
+#     weigh the early contacts more. The run's last net was the candidate, declared before scoring;
+#     it is paired with the shipped net (section 13's 40,448-step net) on both validation sets. It
+#     scored lower on the first (better at 25 and 50 contacts, worse at 100 and 150) and higher on
+#     the second, so it was not run on the held-out sets. docs/explorer_finetune_gamma/.
+gamma_run=runs/finetune_gamma095
+gamma_docs=docs/explorer_finetune_gamma
+if [ ! -f "$gamma_run/finetuned.pt" ]; then
+    $python -m train.finetune --init agents/policies/distilled_explorer.pt --out "$gamma_run" --gamma 0.95
+    $python -m train.finetune --init agents/policies/distilled_explorer.pt --out "$gamma_run" --gamma 0.95 \
+        --timesteps 40000 --resume
+fi
+mkdir -p "$gamma_docs"
+cp "$gamma_run/finetuned.pt" "$gamma_docs/gamma095.pt"
+cp "$gamma_run/finetuned.json" "$gamma_docs/gamma095.json"
+$bench "${validation[@]}" --agents "learned:$gamma_docs/gamma095.pt" --out results/selection_gamma095
+$python docs/selection_score.py results/selection_gamma095/results.csv results/selection_finetune_long/results.csv \
+    --paired learned:results/finetune_long_nets/steps_40448.pt=learned:$gamma_docs/gamma095.pt
+gzip -9 -n -c results/selection_gamma095/results.csv > "$gamma_docs/validation.csv.gz"
+$bench "${second_validation[@]}" --agents "learned:$gamma_docs/gamma095.pt" --out results/second_validation_gamma095
+$python docs/selection_score.py results/second_validation_gamma095/results.csv \
+    results/second_validation_finetune_long/results.csv \
+    --paired learned:results/finetune_long_nets/steps_40448.pt=learned:$gamma_docs/gamma095.pt
+gzip -9 -n -c results/second_validation_gamma095/results.csv > "$gamma_docs/second_validation.csv.gz"
