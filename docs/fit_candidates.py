@@ -1,6 +1,6 @@
 """A draw that chooses among several fits of each round's states: the experiment, from a finished run.
 
-Experiments on the draw-to-draw spread of the distilled explorer (README, "Learned explorers").
+Experiments on the draw-to-draw spread of the distilled explorer (docs/learned_explorer_experiments.md).
 Section 11 of ``docs/make_explorer_experiments.sh`` found that refits of one draw's states with
 other fit seeds spread about as widely as whole draws. This tries the recipe that suggests: in
 every round, fit ``K`` candidates on the same states, from the same start, with ``K`` fit seeds

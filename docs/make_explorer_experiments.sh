@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Two attempts to improve the distilled explorer (README, "Learned explorers"), each scored on the
+# Two attempts to improve the distilled explorer (docs/learned_explorer_experiments.md), each scored on the
 # validation episodes that chose it (train-family shapes random:1000-1009, 4 runs, the same
 # episodes for every agent), never on the held-out sets:
 #   1. two more DAgger rounds of its run (train/hyperparams/distill.yml, seed 0), by
@@ -93,7 +93,7 @@ report_heldout "learned:$two/distilled.pt,learned:$two/finetuned.pt" two_threads
     paper_objects test_family unseen_meshes
 
 # 4. One more two-thread distillation, seed 1 (no fine-tuning): the spread of the recipe's draws
-#    (README, "Learned explorers"). docs/explorer_two_threads/seed1_*.
+#    (docs/learned_explorer_experiments.md). docs/explorer_two_threads/seed1_*.
 [ -f runs/distill_2threads_seed1/policy.pt ] || $python -m train --algo distill --n-jobs 2 --torch-threads 2 \
     --seed 1 --out runs/distill_2threads_seed1
 for suffix in pt json; do

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The seed spread of the 60-shape distillation recipe (README, "Learned explorers"): train seeds 1
+# The seed spread of the 60-shape distillation recipe (docs/learned_explorer_experiments.md): train seeds 1
 # and 2 with train/hyperparams/distill_60_shapes.yml, score them and seed 0 (the file
 # agents/policies/distilled_explorer_60_shapes.pt) and the 1,000-shape explorer on the same
 # validation episodes, benchmark seeds 1 and 2 on the paper objects and the test family, and merge

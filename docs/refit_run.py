@@ -1,6 +1,6 @@
 """Refit a two-round distillation run on its own shards: averaged weights, or another fit seed.
 
-Experiments on the draw-to-draw spread of the distilled explorer (README, "Learned explorers"). A
+Experiments on the draw-to-draw spread of the distilled explorer (docs/learned_explorer_experiments.md). A
 draw differs from another in the states it collected (its episodes) and in its fits (the initial
 weights, the held-out split, the batches and flips). This replays the run's two fits on its own
 shards, from its config, and writes the net after round 1 as a distilled explorer, with one of

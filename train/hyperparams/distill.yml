@@ -6,7 +6,7 @@
 # as train/hyperparams/distill_pool.yml (the name its policy's JSON records) and shipped because it
 # scored best on the validation shapes random:1000-1009 (outside the pool), on the same episodes
 # for every candidate: 1.20 mm against 1.27, 1.34 and 1.44 for seeds 0, 1 and 2 of
-# distill_60_shapes.yml (README, "Learned explorers"); the choice read validation scores only.
+# distill_60_shapes.yml (docs/learned_explorer_experiments.md); the choice read validation scores only.
 # Keys: see train/distill/config.py (DistillConfig). env_kwargs.object and max_contacts are the
 # defaults of --objects and --max-contacts; the training objects must be train-family shapes random:K.
 TactileExplore-v0:
