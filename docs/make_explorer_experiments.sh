@@ -12,7 +12,7 @@
 # that spread, 6. a cosine learning rate, 7. twice the states per round (height-field scans); and on
 # that recipe's draws, 8. fine-tuning, 9. a third round, 10. averaged weights, 11. the fit's seed,
 # 12. a choice among two fits in every round; 13. a longer fine-tuning of the shipped net; and
-# 14. its discount (gamma) changed.
+# 14. its discount (gamma) and 15. its temperature changed.
 # Run from the repository root after `make install`; the shipped run is trained first where
 # runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
 # the fine-tuning about 10, the scoring under a minute each.
@@ -330,3 +330,28 @@ $python docs/selection_score.py results/second_validation_gamma095/results.csv \
     results/second_validation_finetune_long/results.csv \
     --paired learned:results/finetune_long_nets/steps_40448.pt=learned:$gamma_docs/gamma095.pt
 gzip -9 -n -c results/second_validation_gamma095/results.csv > "$gamma_docs/second_validation.csv.gz"
+
+# 15. The fine-tuning's temperature: section 14's commands with --temperature-mm 0.05 and 0.2
+#     instead of 0.1 (gamma 0.99, as shipped). Each run's last net was its candidate, paired with
+#     the shipped net on the validation episodes: 0.05 scored higher (worse), 0.2 level, so neither
+#     went further. docs/explorer_finetune_temperature/.
+temperature_docs=docs/explorer_finetune_temperature
+mkdir -p "$temperature_docs"
+for temperature in 005 020; do
+    run=runs/finetune_temperature$temperature
+    if [ ! -f "$run/finetuned.pt" ]; then
+        $python -m train.finetune --init agents/policies/distilled_explorer.pt --out "$run" \
+            --temperature-mm "0.${temperature:1}"
+        $python -m train.finetune --init agents/policies/distilled_explorer.pt --out "$run" \
+            --temperature-mm "0.${temperature:1}" --timesteps 40000 --resume
+    fi
+    cp "$run/finetuned.pt" "$temperature_docs/temperature$temperature.pt"
+    cp "$run/finetuned.json" "$temperature_docs/temperature$temperature.json"
+    agent=learned:$temperature_docs/temperature$temperature.pt
+    $bench "${validation[@]}" --agents "$agent" --out "results/selection_temperature$temperature"
+    $python docs/selection_score.py "results/selection_temperature$temperature/results.csv" \
+        results/selection_finetune_long/results.csv \
+        --paired "learned:results/finetune_long_nets/steps_40448.pt=$agent"
+    gzip -9 -n -c "results/selection_temperature$temperature/results.csv" \
+        > "$temperature_docs/temperature${temperature}_validation.csv.gz"
+done
