@@ -3,6 +3,15 @@
 ``python -m tests.reference_benchmark`` rewrites the reference files in ``tests/data/``; do that
 only when a change of behaviour is intended, and say so in the commit. ``tests/test_reference.py``
 reruns the same plans and compares the CSVs byte for byte, apart from the timing column.
+
+The same code can differ in the last bit on another machine (its CPU or the packages its install
+resolved), and one near-tie decision then goes the other way: on this project's AMD EPYC machine
+without AVX-512 the contacts differed from those of the earlier machines by 1e-17 m. So a plan
+may have one reference per machine it was made on, ``reference_benchmark_<plan>.<machine>.csv``
+beside ``reference_benchmark_<plan>.csv``, and a run must equal one of them.
+``python -m tests.reference_benchmark --machine LABEL`` writes this machine's; without
+``--machine`` it writes the plain files and removes every machine's, since a change of behaviour
+makes them all stale (regenerate each on its machine).
 """
 
 from __future__ import annotations
@@ -10,7 +19,7 @@ from __future__ import annotations
 import csv
 import io
 import os
-import sys
+import re
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +45,16 @@ PLANS: dict[str, tuple[tuple[str, ...], tuple[str, ...], dict[str, Any]]] = {
 }
 
 
-def reference_path(name: str) -> Path:
-    return REPO_ROOT / DATA_DIR / f"reference_benchmark_{name}.csv"
+def reference_path(name: str, machine: str | None = None) -> Path:
+    """The reference file of plan ``name``: the plain one, or that of ``machine``."""
+    suffix = "" if machine is None else f".{machine}"
+    return REPO_ROOT / DATA_DIR / f"reference_benchmark_{name}{suffix}.csv"
+
+
+def reference_paths(name: str) -> list[Path]:
+    """Every committed reference of plan ``name``: the plain one first, then each machine's."""
+    machines = sorted((REPO_ROOT / DATA_DIR).glob(f"reference_benchmark_{name}.*.csv"))
+    return [reference_path(name), *machines]
 
 
 def run_plan(name: str, out_dir: Path) -> str:
@@ -66,15 +83,27 @@ def run_plan(name: str, out_dir: Path) -> str:
     return text.getvalue()
 
 
-def main(out_root: Path) -> None:
+def main(out_root: Path, machine: str | None = None) -> None:
+    if machine is not None and not re.fullmatch(r"[a-z0-9][a-z0-9-]*", machine):
+        raise SystemExit(f"--machine must be lowercase letters, digits and '-' (a file name part), got {machine!r}")
     for name in PLANS:
         text = run_plan(name, out_root / name)
-        reference_path(name).write_text(text)
-        print(f"wrote {reference_path(name)} ({text.count(chr(10)) - 1} rows)")
+        path = reference_path(name, machine)
+        path.write_text(text)
+        print(f"wrote {path} ({text.count(chr(10)) - 1} rows)")
+        if machine is None:
+            for stale in reference_paths(name)[1:]:
+                stale.unlink()
+                print(f"removed {stale} (stale after a change of behaviour; regenerate it on its machine)")
 
 
 if __name__ == "__main__":
+    import argparse
     import tempfile
 
+    parser = argparse.ArgumentParser(prog="python -m tests.reference_benchmark", description=__doc__)
+    parser.add_argument("out_root", nargs="?", help="where the runs go (default: a temporary folder)")
+    parser.add_argument("--machine", help="write this machine's references (e.g. amd-epyc-avx2), not the plain ones")
+    args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tmp))
+        main(Path(args.out_root) if args.out_root else Path(tmp), args.machine)
