@@ -12,7 +12,7 @@
 # that spread, 6. a cosine learning rate, 7. twice the states per round (height-field scans); and on
 # that recipe's draws, 8. fine-tuning, 9. a third round, 10. averaged weights, 11. the fit's seed,
 # 12. a choice among two fits in every round; 13. a longer fine-tuning of the shipped net; and
-# 14. its discount (gamma) and 15. its temperature changed.
+# 14. its discount (gamma), 15. its temperature and 16. its learning rate changed.
 # Run from the repository root after `make install`; the shipped run is trained first where
 # runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
 # the fine-tuning about 10, the scoring under a minute each.
@@ -355,3 +355,23 @@ for temperature in 005 020; do
     gzip -9 -n -c "results/selection_temperature$temperature/results.csv" \
         > "$temperature_docs/temperature${temperature}_validation.csv.gz"
 done
+
+# 16. The fine-tuning's learning rate: section 14's commands with --learning-rate 3e-4 instead of
+#     1e-4 (gamma 0.99, temperature 0.1, as shipped). Its last net, paired with the shipped net on
+#     the validation episodes, scored higher (worse), so it went no further.
+#     docs/explorer_finetune_learning_rate/.
+rate_run=runs/finetune_learning_rate3e-4
+rate_docs=docs/explorer_finetune_learning_rate
+if [ ! -f "$rate_run/finetuned.pt" ]; then
+    $python -m train.finetune --init agents/policies/distilled_explorer.pt --out "$rate_run" --learning-rate 3e-4
+    $python -m train.finetune --init agents/policies/distilled_explorer.pt --out "$rate_run" --learning-rate 3e-4 \
+        --timesteps 40000 --resume
+fi
+mkdir -p "$rate_docs"
+cp "$rate_run/finetuned.pt" "$rate_docs/learning_rate3e-4.pt"
+cp "$rate_run/finetuned.json" "$rate_docs/learning_rate3e-4.json"
+$bench "${validation[@]}" --agents "learned:$rate_docs/learning_rate3e-4.pt" --out results/selection_learning_rate3e-4
+$python docs/selection_score.py results/selection_learning_rate3e-4/results.csv \
+    results/selection_finetune_long/results.csv \
+    --paired "learned:results/finetune_long_nets/steps_40448.pt=learned:$rate_docs/learning_rate3e-4.pt"
+gzip -9 -n -c results/selection_learning_rate3e-4/results.csv > "$rate_docs/learning_rate3e-4_validation.csv.gz"
