@@ -12,7 +12,8 @@
 # that spread, 6. a cosine learning rate, 7. twice the states per round (height-field scans); and on
 # that recipe's draws, 8. fine-tuning, 9. a third round, 10. averaged weights, 11. the fit's seed,
 # 12. a choice among two fits in every round; 13. a longer fine-tuning of the shipped net; and
-# 14. its discount (gamma), 15. its temperature and 16. its learning rate changed.
+# 14. its discount (gamma), 15. its temperature and 16. its learning rate changed, and 17. their
+# control, the shipped settings rerun on the machine that ran 14 to 16.
 # Run from the repository root after `make install`; the shipped run is trained first where
 # runs/distill_pool is missing. On this project's 2-core machine the extension took 21 minutes and
 # the fine-tuning about 10, the scoring under a minute each.
@@ -375,3 +376,37 @@ $python docs/selection_score.py results/selection_learning_rate3e-4/results.csv 
     results/selection_finetune_long/results.csv \
     --paired "learned:results/finetune_long_nets/steps_40448.pt=learned:$rate_docs/learning_rate3e-4.pt"
 gzip -9 -n -c results/selection_learning_rate3e-4/results.csv > "$rate_docs/learning_rate3e-4_validation.csv.gz"
+
+# 17. The control of sections 14 to 16: the shipped net's two fine-tuning commands, its settings
+#     unchanged, from the shipped distilled net, on the machine that ran those sections (an AMD
+#     EPYC without AVX-512). On the earlier machines they gave the shipped net bit for bit; here
+#     they gave another net (the last bits of the env differ, README "Reliability"), which is
+#     scored on both validation sets and, reported only, on the held-out sets, and against which
+#     sections 14 to 16 are paired too. docs/explorer_finetune_control/.
+control_run=runs/finetune_control
+control_docs=docs/explorer_finetune_control
+if [ ! -f "$control_run/finetuned.pt" ]; then
+    $python -m train.finetune --init agents/policies/distilled_explorer.pt --out "$control_run"
+    $python -m train.finetune --init agents/policies/distilled_explorer.pt --out "$control_run" --timesteps 40000 --resume
+fi
+mkdir -p "$control_docs"
+cp "$control_run/finetuned.pt" "$control_docs/control.pt"
+cp "$control_run/finetuned.json" "$control_docs/control.json"
+control=learned:$control_docs/control.pt
+$bench "${validation[@]}" --agents "$control" --out results/selection_control
+$python docs/selection_score.py results/selection_control/results.csv results/selection_finetune_long/results.csv \
+    results/selection_gamma095/results.csv results/selection_temperature005/results.csv \
+    results/selection_temperature020/results.csv results/selection_learning_rate3e-4/results.csv \
+    --paired "learned:results/finetune_long_nets/steps_40448.pt=$control" \
+    --paired "$control=learned:$gamma_docs/gamma095.pt" \
+    --paired "$control=learned:$temperature_docs/temperature005.pt" \
+    --paired "$control=learned:$temperature_docs/temperature020.pt" \
+    --paired "$control=learned:$rate_docs/learning_rate3e-4.pt"
+gzip -9 -n -c results/selection_control/results.csv > "$control_docs/validation.csv.gz"
+$bench "${second_validation[@]}" --agents "$control" --out results/second_validation_control
+$python docs/selection_score.py results/second_validation_control/results.csv \
+    results/second_validation_finetune_long/results.csv results/second_validation_gamma095/results.csv \
+    --paired "learned:results/finetune_long_nets/steps_40448.pt=$control" \
+    --paired "$control=learned:$gamma_docs/gamma095.pt"
+gzip -9 -n -c results/second_validation_control/results.csv > "$control_docs/second_validation.csv.gz"
+report_heldout "$control" control "$control_docs/" "$control=control" paper_objects test_family unseen_meshes
