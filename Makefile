@@ -35,7 +35,8 @@ bench: install
 # The shipped explorer from scratch: distillation, then MaskablePPO fine-tuning, 20,480 steps and then
 # resumed to 40,448, as the shipped net was trained (README, "Learned explorers").
 # EXPLORER_TORCH_THREADS: torch's threads for the fits and updates (nothing else runs then). The
-# weights depend on it: 1 reproduces the shipped nets bit for bit (23 min 10 s on a fresh clone here,
+# weights depend on it: 1 reproduced the shipped nets bit for bit on the machine they were made on, not on a
+# later one (README, "Learned explorers") (23 min 10 s on a fresh clone there,
 # the install done before; up to about 40 min at a slower hour), 2 trains a different draw of the
 # same recipe (its first two commands took 22 min).
 EXPLORER_TORCH_THREADS ?= 1
