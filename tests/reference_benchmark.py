@@ -6,7 +6,9 @@ reruns the same plans and compares the CSVs byte for byte, apart from the timing
 
 The same code can differ in the last bit on another machine (its CPU or the packages its install
 resolved), and one near-tie decision then goes the other way: on this project's AMD EPYC machine
-without AVX-512 the contacts differed from those of the earlier machines by 1e-17 m. So a plan
+without AVX-512 the contacts differed from those of the earlier machines by 1e-17 m, and two
+ties went the other way (``gpr``'s hold-out scores of fourteen models equal but for their last bits, and
+``gpc:authors_code``'s two mirror-image candidates on the symmetric wedge; README, "Reliability"). So a plan
 may have one reference per machine it was made on, ``reference_benchmark_<plan>.<machine>.csv``
 beside ``reference_benchmark_<plan>.csv``, and a run must equal one of them.
 ``python -m tests.reference_benchmark --machine LABEL`` writes this machine's; without
