@@ -37,7 +37,8 @@ bench: install
 # EXPLORER_TORCH_THREADS: torch's threads for the fits and updates (nothing else runs then). The
 # weights depend on it: 1 reproduced the shipped nets bit for bit on the machine they were made on, not on a
 # later one (README, "Learned explorers") (23 min 10 s on a fresh clone there,
-# the install done before; up to about 40 min at a slower hour), 2 trains a different draw of the
+# the install done before; up to about 40 min at a slower hour; 59 min 54 s on a fresh clone of the
+# later machine, which reproduced its own nets), 2 trains a different draw of the
 # same recipe (its first two commands took 22 min).
 EXPLORER_TORCH_THREADS ?= 1
 explorer: install
